@@ -1,0 +1,146 @@
+"""The ``anchorsim`` command line: a thin layer over the Python API.
+
+Conventions shared by every sub-command:
+
+* exit codes: 0 ok, 2 bad input (message names what, where and what is allowed),
+  3 infeasible or unsafe result, 1 internal error (``--debug`` shows the traceback);
+* output folders are written atomically: a failed run leaves ``--out`` as it was;
+* SI inside; every option names its unit.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+
+import click
+
+from . import __version__
+
+log = logging.getLogger("anchorsim")
+
+EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_UNSAFE = 0, 1, 2, 3
+
+
+class UnsafeResultError(RuntimeError):
+    """A run finished but its result is infeasible or unsafe (exit code 3)."""
+
+
+def _input_error_types() -> tuple[type[BaseException], ...]:
+    from trajectories import PlanError
+
+    return (PlanError,)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
+@click.version_option(__version__, prog_name="anchorsim")
+@click.option("-v", "--verbose", count=True, help="More log output (-vv for debug).")
+@click.option("-q", "--quiet", is_flag=True, help="Only warnings and errors.")
+@click.option("--debug", is_flag=True, help="Show tracebacks of internal errors.")
+@click.pass_context
+def cli(ctx: click.Context, verbose: int, quiet: bool, debug: bool) -> None:
+    """Rope tension, safety margins and crane motion of a harvester on a steep slope held
+    by a winch rope tied to an anchor tree."""
+    level = logging.WARNING if quiet else (logging.INFO, logging.DEBUG)[min(verbose, 1)]
+    logging.basicConfig(level=level, format="%(levelname)s: %(message)s", stream=sys.stderr)
+    ctx.obj = {"debug": debug}
+
+
+@cli.command()
+@click.option(
+    "--plan", "plan_name", default="paper", show_default=True, metavar="paper|idle|FILE.json",
+    help="Built-in plan name or a plan file (JSON, degrees/metres and seconds).",
+)
+@click.option(
+    "--rate", "rate_hz", type=click.FloatRange(min=0, min_open=True), default=100.0,
+    show_default=True, metavar="HZ", help="Sampling rate of plan.csv set-points [Hz].",
+)
+@click.option(
+    "--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), required=True,
+    metavar="DIR", help="Output folder for plan.json, plan.csv and plan.png.",
+)
+@click.option("--no-plots", is_flag=True, help="Skip plan.png.")
+def plan(plan_name: str, rate_hz: float, out_dir: Path, no_plots: bool) -> None:
+    """Resolve a motion plan with Ruckig and export it.
+
+    Writes DIR/plan.json (inputs and resolved phases), DIR/plan.csv (time_s and each link's
+    coordinate, speed and acceleration at --rate, for a machine controller) and DIR/plan.png.
+    Prints the resolved phase durations beside the paper's Tab. 2.
+    """
+    from trajectories import dumps_plan, load_plan, setpoints_frame
+
+    from .output import atomic_output_dir
+
+    motion = load_plan(plan_name)
+    click.echo(format_phase_table(motion))
+    frame = setpoints_frame(motion, rate_hz)
+    with atomic_output_dir(out_dir) as tmp:
+        (tmp / "plan.json").write_text(dumps_plan(motion), encoding="utf-8")
+        frame.to_csv(tmp / "plan.csv", index=False, float_format="%.10g")
+        if not no_plots:
+            from trajectories.plotting import plot_plan
+
+            fig = plot_plan(motion)
+            fig.savefig(tmp / "plan.png", dpi=110)
+    click.echo(f"wrote {out_dir}/plan.json, plan.csv ({len(frame)} rows at {rate_hz:g} Hz)"
+               + ("" if no_plots else ", plan.png"))
+
+
+def format_phase_table(motion) -> str:
+    """Resolved phases per link, with Tab. 2's printed values beside them."""
+    from trajectories.reference import TAB2_PRINTED
+
+    head = (f"{'link':<10} {'start [s]':>9} {'accel [s]':>15} {'steady [s]':>10} "
+            f"{'brake [s]':>15} {'end [s]':>15} {'peak speed':>12}")
+    lines = [f"Plan '{motion.name}': resolved by Ruckig (Tab. 2 as printed in brackets)", head]
+    for row in motion.phase_table():
+        ref = TAB2_PRINTED[row["link"]] if motion.name == "paper" else None
+
+        def cell(key: str, row=row, ref=ref) -> str:
+            mine = f"{row[key]:.3f}"
+            return f"{mine} ({ref[key]:.1f})" if ref else mine
+
+        speed_key = next(k for k in row if k.startswith("peak_speed"))
+        unit = speed_key.removeprefix("peak_speed_").replace("_s", "/s")
+        lines.append(
+            f"{row['link']:<10} {row['start_time_s']:>9.3f} {cell('acceleration_s'):>15} "
+            f"{row['steady_s']:>10.3f} {cell('braking_s'):>15} {cell('end_time_s'):>15} "
+            f"{row[speed_key]:>7.3f} {unit}"
+        )
+    lines.append(f"operation lasts {motion.total_duration:.3f} s")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: run the command line and map errors to exit codes."""
+    debug = "--debug" in (argv if argv is not None else sys.argv[1:])
+    try:
+        rc = cli.main(args=argv, prog_name="anchorsim", standalone_mode=False)
+        return int(rc or 0) if isinstance(rc, int) else EXIT_OK
+    except click.exceptions.Exit as exc:
+        return exc.exit_code
+    except click.ClickException as exc:
+        exc.show()
+        return exc.exit_code
+    except click.exceptions.Abort:
+        click.echo("aborted", err=True)
+        return EXIT_INTERNAL
+    except UnsafeResultError as exc:
+        click.echo(f"unsafe: {exc}", err=True)
+        return EXIT_UNSAFE
+    except _input_error_types() as exc:
+        click.echo(f"error: {exc}", err=True)
+        return EXIT_INPUT
+    except Exception as exc:
+        if debug:
+            raise
+        click.echo(
+            f"internal error: {type(exc).__name__}: {exc}\n(run again with --debug for the "
+            "traceback, and please report it)", err=True
+        )
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":
+    sys.exit(main())

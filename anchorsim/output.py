@@ -1,0 +1,70 @@
+"""Atomic result folders and the provenance every result file records."""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import os
+import platform
+import shutil
+import sys
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from . import __version__
+
+
+@contextlib.contextmanager
+def atomic_output_dir(out: str | Path) -> Iterator[Path]:
+    """Yield a temporary folder beside ``out``; on success move its files into ``out``.
+
+    On any exception the temporary folder is removed and ``out`` is left as it was, so a
+    failed run never leaves a half-written result. A new ``out`` appears in one rename;
+    into an existing ``out`` each file is moved with an atomic ``os.replace``.
+    """
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    tmp.chmod(0o777 & ~umask)  # mkdtemp makes it private; the result folder should not be
+    try:
+        yield tmp
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if not out.exists():
+        os.replace(tmp, out)
+        return
+    if not out.is_dir():
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise NotADirectoryError(f"{out} exists and is not a folder")
+    for item in tmp.iterdir():
+        target = out / item.name
+        if target.is_dir() and not item.is_dir():
+            shutil.rmtree(target)
+        os.replace(item, target)
+    tmp.rmdir()
+
+
+def provenance(inputs: dict[str, Any]) -> dict[str, Any]:
+    """What made a result: package version, interpreter, time and the full inputs."""
+    import casadi
+    import numpy
+    import ruckig
+
+    return {
+        "anchorsim_version": __version__,
+        "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "libraries": {
+            "casadi": casadi.__version__,
+            "numpy": numpy.__version__,
+            "ruckig": getattr(ruckig, "__version__", "unknown"),
+        },
+        "command": " ".join(Path(sys.argv[0]).name.split() + sys.argv[1:]),
+        "inputs": inputs,
+    }

@@ -1,0 +1,1 @@
+"""Pre-tension and link timing optimisation; see issue 5."""
