@@ -1,0 +1,146 @@
+"""Declarative model elements: each contributes energy, dissipation or forces.
+
+A component is a list of these; ``collect`` turns a list into the kinetic energy,
+potential energy, dissipation and generalised forces that ``lagrange.assemble`` needs.
+Kinetic energy is taken about the initial configuration (``q = 0``): the elastic
+displacements are small, so each mass point's velocity is ``J_q(0) q' + J_theta theta'``
+with the prescribed crane motion ``theta`` kept exact. This keeps the mass matrix
+constant, as in the paper's eqn. 5, without assuming it is diagonal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+
+def ramp(x: ca.SX, width: ca.SX) -> ca.SX:
+    """C1 ramp: 0 for x <= 0, x^2/(2w) on (0, w), x - w/2 beyond (no branch on the state)."""
+    y = ca.fmax(x, 0)
+    r = ca.fmin(y, width)
+    return r**2 / (2 * width) + (y - r)
+
+
+def ramp_integral(x: ca.SX, width: ca.SX) -> ca.SX:
+    """Antiderivative of ``ramp`` (zero for x <= 0): the potential of a one-sided spring."""
+    y = ca.fmax(x, 0)
+    r = ca.fmin(y, width)
+    return r**3 / (6 * width) + (y - r) * (y + r) / 2 - width * (y - r) / 2
+
+
+@dataclass(frozen=True)
+class MassPoint:
+    """A point mass at ``position(q, theta)`` (slope frame, m); gravity acts if ``weighed``."""
+
+    name: str
+    mass: ca.SX
+    position: ca.SX
+    weighed: bool = True
+
+
+@dataclass(frozen=True)
+class Rotor:
+    """Rotational inertia about an axis whose angular rate is ``rate`` (e.g. ``q'_i``)."""
+
+    name: str
+    inertia: ca.SX
+    rate: ca.SX
+
+
+@dataclass(frozen=True)
+class Spring:
+    """A two-sided Kelvin–Voigt element along the scalar deformation ``deformation``.
+
+    Contributes ``V = c d^2 / 2`` and ``D = beta d'^2 / 2`` (``d'`` the total rate,
+    including the prescribed motion).
+    """
+
+    name: str
+    deformation: ca.SX
+    stiffness: ca.SX
+    damping: ca.SX
+
+
+@dataclass(frozen=True)
+class OneSidedSpring:
+    """A Kelvin–Voigt element that only pushes (contact) or only pulls (rope).
+
+    ``deformation`` > 0 is the loaded sense (compression of a tyre, stretch of a rope).
+    Force ``F = ramp(c d + beta d')`` >= 0: the elastic part ``c ramp(d)`` is a potential
+    (``c ramp_integral(d)``), the damping and the floor at zero act as forces. Exactly zero
+    when unloaded (a slack rope carries nothing, a lifted wheel carries nothing); the
+    ``width`` of the C1 transition is a documented regularisation.
+    """
+
+    name: str
+    deformation: ca.SX
+    stiffness: ca.SX
+    damping: ca.SX
+    width: ca.SX
+    force_width: float = 1.0  # [N] smooth floor of the total force at zero
+
+
+@dataclass(frozen=True)
+class GeneralizedForce:
+    """A non-potential force given directly in generalised coordinates."""
+
+    name: str
+    force: ca.SX  # (n, 1)
+
+
+@dataclass(frozen=True)
+class Collected:
+    """Sums over a list of elements."""
+
+    T: ca.SX
+    V: ca.SX
+    D: ca.SX
+    Q: ca.SX
+
+
+def rate(expr: ca.SX, q: ca.SX, qd: ca.SX, theta: ca.SX, thetad: ca.SX) -> ca.SX:
+    """Total time derivative of ``expr(q, theta)``."""
+    return ca.jtimes(expr, q, qd) + ca.jtimes(expr, theta, thetad)
+
+
+def one_sided_force(e: OneSidedSpring, q, qd, theta, thetad) -> ca.SX:
+    """Total force of a one-sided element (>= 0)."""
+    d = e.deformation
+    engaged = ca.fmin(ca.fmax(d, 0), e.width) / e.width  # d ramp / dd: 0 unloaded, 1 loaded
+    total = e.stiffness * ramp(d, e.width) + e.damping * rate(d, q, qd, theta, thetad) * engaged
+    return ramp(total, e.force_width)
+
+
+def collect(elements: list, q: ca.SX, qd: ca.SX, theta: ca.SX, thetad: ca.SX,
+            g_vec: ca.SX) -> Collected:
+    """Kinetic and potential energy, dissipation and forces of ``elements``."""
+    zero_q = ca.SX.zeros(q.numel())
+    T = ca.SX(0)
+    V = ca.SX(0)
+    D = ca.SX(0)
+    Q = ca.SX.zeros(q.numel())
+    for e in elements:
+        if isinstance(e, MassPoint):
+            jq0 = ca.substitute(ca.jacobian(e.position, q), q, zero_q)
+            v = ca.mtimes(jq0, qd)
+            if theta.numel():
+                v += ca.mtimes(ca.substitute(ca.jacobian(e.position, theta), q, zero_q), thetad)
+            T += 0.5 * e.mass * ca.dot(v, v)
+            if e.weighed:
+                V -= e.mass * ca.dot(g_vec, e.position)
+        elif isinstance(e, Rotor):
+            T += 0.5 * e.inertia * e.rate**2
+        elif isinstance(e, Spring):
+            V += 0.5 * e.stiffness * e.deformation**2
+            D += 0.5 * e.damping * rate(e.deformation, q, qd, theta, thetad) ** 2
+        elif isinstance(e, OneSidedSpring):
+            elastic = e.stiffness * ramp(e.deformation, e.width)
+            V += e.stiffness * ramp_integral(e.deformation, e.width)
+            extra = one_sided_force(e, q, qd, theta, thetad) - elastic
+            Q -= extra * ca.gradient(e.deformation, q)
+        elif isinstance(e, GeneralizedForce):
+            Q += e.force
+        else:
+            raise TypeError(f"unknown element {e!r}")
+    return Collected(T=T, V=V, D=D, Q=Q)

@@ -1,0 +1,346 @@
+"""The harvester – manipulator – anchor system – natural anchor – log – soil model.
+
+Twelve masses and 34 generalised coordinates (``coordinates.py``, MODEL.md §2), declared
+component by component as mass points, rotors, springs and forces (``elements.py``) and
+assembled by Lagrange's equations (``lagrange.py``). Geometry (reconstructed where the
+paper is silent, MODEL.md §1):
+
+* slope frame: ``x`` downhill along the fall line, ``y`` normal to the ground, ``z`` along
+  the contour; gravity ``g (sin a, -cos a, 0)``; origin at the body c.g. of the unloaded
+  configuration, ground plane at ``y = -cg_height``;
+* the harvester faces downhill; wheels at ``x = axle_i_x``, ``z = +-track/2``, their
+  centres ``wheel_radius`` above the ground; winch rope exit at (winch_x, winch_y);
+* the rope runs uphill from the winch to the anchor tree, ``rope_length`` away, tied
+  ``anchor_attachment_height`` above ground;
+* in the unloaded configuration (all ``q = 0``) springs are relaxed, tyres just touch the
+  ground and the rope is straight and unstretched at its rest length (a separate input,
+  set by the initial equilibrium so that the rope holds the pre-tension).
+
+The crane's link coordinates are prescribed (inputs ``theta``); the manipulator and the
+head + log ride on their nominal paths with elastic displacements, so the operational load
+``M (g - p'')`` of MODEL.md §5 arises from the kinetic energy by Lagrange's equations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+
+import casadi as ca
+
+from trajectories import CraneGeometry
+from trajectories.kinematics import head_position
+
+from .coordinates import INDEX, NQ, NZ
+from .elements import (
+    GeneralizedForce,
+    MassPoint,
+    OneSidedSpring,
+    Rotor,
+    Spring,
+    collect,
+    ramp,
+)
+from .lagrange import Dynamics, MechanicalSystem, assemble
+from .parameters import KEYS
+
+G = 9.81  # [m/s^2] standard gravity (rounded as in the paper's era of tables)
+
+# Internal inputs set at initialisation, appended to the parameter vector.
+INTERNAL_KEYS: tuple[str, ...] = ("rope_rest_length_m",)
+NP = len(KEYS) + len(INTERNAL_KEYS)
+
+# Mass fractions of the manipulator by link, to place its c.g. on the moving crane
+# (reconstructed: column 20 %, boom 40 %, handle 30 %, telescope 10 %, each at mid-length).
+LINK_MASS_FRACTIONS = (0.2, 0.4, 0.3, 0.1)
+# Radius of gyration of the head about its c.g. for the swing inertia (estimate) [m].
+HEAD_GYRATION_RADIUS = 0.3
+
+
+@dataclass(frozen=True, eq=False)  # identity hash: holds CasADi objects
+class HarvesterModel:
+    """The assembled model and its output expressions.
+
+    Attributes
+    ----------
+    dynamics : Dynamics
+        ``xdot = rhs(x, u, k)``; state ``x = [q (34); q' (34); slip (12)]``, input
+        ``u = [theta; theta'; theta'']`` of the four links (rad, m).
+    outputs : casadi.Function
+        ``y = outputs(x, u, p)``, the signals named in ``output_names`` (SI units).
+    output_names : tuple[str, ...]
+    statics : casadi.Function
+        ``(f, rope_tension, normal_loads, tangential_forces, friction_limits) = statics(x, u, p)``
+        for the initial equilibrium.
+    """
+
+    dynamics: Dynamics
+    outputs: ca.Function
+    output_names: tuple[str, ...]
+    statics: ca.Function
+
+
+def crane_points(theta: ca.SX, par) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """Body-frame positions of the head pivot, the manipulator c.g. and the boom pivot."""
+    geom = CraneGeometry(
+        base_x=par("crane_base_x_m"), base_y=par("crane_base_y_m"), base_z=0.0,
+        l1=par("link_1_length_m"), l2=par("link_2_length_m"),
+        l3=par("link_3_length_m"), l4=par("link_4_length_m"),
+    )
+    tip = head_position(theta, geom)
+    q1, q2, q3, q4 = (theta[i] for i in range(4))
+    base = ca.vertcat(geom.base_x, geom.base_y, 0)
+    radial = ca.vertcat(ca.cos(q1), 0, ca.sin(q1))
+    up = ca.vertcat(0, 1, 0)
+    pivot = base + geom.l1 * up
+    d_boom = ca.cos(q2) * radial + ca.sin(q2) * up
+    d_handle = ca.cos(q2 + q3) * radial + ca.sin(q2 + q3) * up
+    elbow = pivot + geom.l2 * d_boom
+    centroids = (
+        base + 0.5 * geom.l1 * up,
+        pivot + 0.5 * geom.l2 * d_boom,
+        elbow + 0.5 * geom.l3 * d_handle,
+        elbow + (geom.l3 + 0.5 * (geom.l4 + q4)) * d_handle,
+    )
+    cg = sum((w * c for w, c in zip(LINK_MASS_FRACTIONS, centroids, strict=True)), ca.SX.zeros(3))
+    return tip, cg, pivot
+
+
+def small_rotation(roll: ca.SX, yaw: ca.SX, pitch: ca.SX) -> ca.SX:
+    """Body rotation to first order, ``I + [w]x`` with ``w = (roll, yaw, pitch)``.
+
+    The body turns by milliradians; kinematics linear in the rotations keeps the equations
+    of the body as in the paper's eqn. 4 (generalised forces linear in q) and the
+    compiled step small.
+    """
+    return ca.vertcat(
+        ca.horzcat(1, -pitch, yaw), ca.horzcat(pitch, 1, -roll), ca.horzcat(-yaw, roll, 1)
+    )
+
+
+@cache
+def build_model() -> HarvesterModel:
+    """Declare every component, assemble the equations and the outputs (cached)."""
+    q, qd = ca.SX.sym("q", NQ), ca.SX.sym("qd", NQ)
+    theta, thetad, thetadd = ca.SX.sym("theta", 4), ca.SX.sym("thetad", 4), ca.SX.sym("thetadd", 4)
+    z = ca.SX.sym("slip", NZ)
+    p = ca.SX.sym("p", NP)
+    names = (*KEYS, *INTERNAL_KEYS)
+
+    def par(key: str) -> ca.SX:
+        # Symbolic and in SI (ParameterSet.vector): one compiled model serves every value.
+        return p[names.index(key)]
+
+    def qv(name: str) -> ca.SX:
+        return q[INDEX[name]]
+
+    def q3(first: str) -> ca.SX:
+        i = INDEX[first]
+        return q[i : i + 3]
+
+    tan_a = par("slope_percent")
+    cos_a = 1 / ca.sqrt(1 + tan_a**2)
+    sin_a = tan_a * cos_a
+    g_vec = G * ca.vertcat(sin_a, -cos_a, 0)
+    g_dir = ca.vertcat(sin_a, -cos_a, 0)
+
+    # --- derived masses and inertias
+    m_wheel = par("wheel_mass_kg")
+    m_log = par("log_density_kg_m3") * ca.pi / 4 * par("log_diameter_m") ** 2 * par("log_length_m")
+    m_head = par("head_mass_kg") + m_log
+    m_body = (par("harvester_mass_kg") - par("manipulator_mass_kg") - par("head_mass_kg")
+              - 6 * m_wheel - par("winch_mass_kg"))
+    lf, wf, hb = par("frame_length_m"), par("frame_width_m"), par("body_height_m")
+    j_roll, j_yaw, j_pitch = (m_body / 12 * (wf**2 + hb**2), m_body / 12 * (lf**2 + wf**2),
+                              m_body / 12 * (lf**2 + hb**2))
+    j_swing = (m_log * par("log_length_m") ** 2 / 12
+               + par("head_mass_kg") * HEAD_GYRATION_RADIUS**2)
+
+    # --- body pose and body-fixed points
+    c = q3("body_x")
+    R = small_rotation(qv("body_roll"), qv("body_yaw"), qv("body_pitch"))
+
+    def body_point(b: ca.SX) -> ca.SX:
+        return c + R @ b
+
+    h_cg = par("cg_height_m")
+    elements: list = [
+        MassPoint("body", m_body, c),
+        Rotor("body roll", j_roll, qd[INDEX["body_roll"]]),
+        Rotor("body yaw", j_yaw, qd[INDEX["body_yaw"]]),
+        Rotor("body pitch", j_pitch, qd[INDEX["body_pitch"]]),
+    ]
+
+    # --- wheels: suspension (y) and axle guidance (x, z) to the body; tyre + soil radial
+    # contact (one-sided) to the ground; tyre tangential springs to the contact patch,
+    # whose slip z is an elastic-plastic friction state.
+    axles = (par("axle_1_x_m"), par("axle_2_x_m"), par("axle_3_x_m"))
+    half_track = par("track_width_m") / 2
+    k_ty, k_gr = par("tyre_stiffness_y_N_m"), par("soil_stiffness_N_m")
+    k_radial = k_ty * k_gr / (k_ty + k_gr)
+    # Series Kelvin–Voigt pair as one element, exact at low frequency (compliances add).
+    b_radial = k_radial**2 * (par("tyre_damping_y_N_s_m") / k_ty**2
+                              + par("soil_damping_N_s_m") / k_gr**2)
+    mu = par("wheel_friction")
+    eta = par("tyre_stiffness_x_N_m") * par("friction_relaxation_time_s")
+    normal_loads, tangential, limits, zdot = [], [], [], []
+    for k in range(6):
+        axle, side = divmod(k, 2)
+        centre0 = ca.vertcat(axles[axle], -h_cg + par("wheel_radius_m"),
+                             (1 if side == 0 else -1) * half_track)
+        w = q3(f"wheel{k + 1}_x")
+        pos = centre0 + w
+        rel = pos - body_point(centre0)  # wheel relative to its mount (small rotations)
+        elements += [
+            MassPoint(f"wheel {k + 1}", m_wheel, pos),
+            Spring(f"suspension {k + 1}", rel[1], par("suspension_stiffness_N_m"),
+                   par("suspension_damping_N_s_m")),
+            Spring(f"axle guidance {k + 1} x", rel[0], par("axle_guidance_stiffness_N_m"),
+                   par("axle_guidance_damping_N_s_m")),
+            Spring(f"axle guidance {k + 1} z", rel[2], par("axle_guidance_stiffness_N_m"),
+                   par("axle_guidance_damping_N_s_m")),
+        ]
+        contact = OneSidedSpring(f"tyre and soil {k + 1}", -w[1], k_radial, b_radial,
+                                 width=ca.SX(1e-4))
+        elements.append(contact)
+        n_k = _one_sided(contact, q, qd, theta, thetad)
+        sx, sz = z[2 * k], z[2 * k + 1]
+        f_el = ca.vertcat(par("tyre_stiffness_x_N_m") * (w[0] - sx),
+                          par("tyre_stiffness_z_N_m") * (w[2] - sz))
+        f_norm = ca.sqrt(ca.sumsqr(f_el) + 1e-6)
+        excess = ramp(f_norm - mu * n_k, par("friction_smoothing_N"))
+        slip_rate = excess / eta * f_el / f_norm
+        # Tyre tangential damping acts on the wheel's motion relative to its patch.
+        wd = qd[INDEX[f"wheel{k + 1}_x"] : INDEX[f"wheel{k + 1}_x"] + 3]
+        f_damp = ca.vertcat(par("tyre_damping_x_N_s_m") * (wd[0] - slip_rate[0]),
+                            par("tyre_damping_z_N_s_m") * (wd[2] - slip_rate[1]))
+        f_tyre = f_el + f_damp
+        gf = ca.SX.zeros(NQ)
+        gf[INDEX[f"wheel{k + 1}_x"]] = -f_tyre[0]
+        gf[INDEX[f"wheel{k + 1}_z"]] = -f_tyre[1]
+        elements.append(GeneralizedForce(f"tyre tangential {k + 1}", gf))
+        normal_loads.append(n_k)
+        tangential.append(f_el)
+        limits.append(mu * n_k)
+        zdot.append(slip_rate)
+
+    # --- manipulator: c.g. on the moving crane plus an elastic displacement, sprung to the
+    # body-fixed point it would occupy on a rigid crane.
+    tip_b, cg_b, pivot_b = crane_points(theta, par)
+    r_m = cg_b + q3("manipulator_x")
+    d_m = r_m - body_point(cg_b)
+    elements.append(MassPoint("manipulator", par("manipulator_mass_kg"), r_m))
+    for i, axis in enumerate("xyz"):
+        elements.append(Spring(f"crane {axis}", d_m[i], par("crane_stiffness_N_m"),
+                               par("crane_damping_N_s_m")))
+
+    # --- head + log: pivot on the crane tip path plus displacement, sprung to the elastic
+    # crane tip; the c.g. hangs swing_arm below the pivot along gravity, swinging about z.
+    r_pivot = tip_b + q3("head_x")
+    d_h = r_pivot - (body_point(tip_b) + d_m)
+    swing = qv("head_swing")
+    rz = ca.vertcat(ca.horzcat(ca.cos(swing), -ca.sin(swing), 0),
+                    ca.horzcat(ca.sin(swing), ca.cos(swing), 0), ca.horzcat(0, 0, 1))
+    r_head = r_pivot + par("head_swing_arm_m") * (rz @ g_dir)
+    elements += [
+        MassPoint("head and log", m_head, r_head),
+        Rotor("head and log swing", j_swing, qd[INDEX["head_swing"]]),
+        Spring("head swing damper", swing, ca.SX(0), par("head_damper_N_m_s_rad")),
+    ]
+    for i, axis in enumerate("xyz"):
+        elements.append(Spring(f"head mount {axis}", d_h[i], par("head_mount_stiffness_N_m"),
+                               par("head_mount_damping_N_s_m")))
+
+    # --- winch, rope and anchor tree
+    w_exit0 = ca.vertcat(par("winch_x_m"), par("winch_y_m"), 0)
+    y_attach = -h_cg + par("anchor_attachment_height_m")
+    dy = y_attach - w_exit0[1]
+    a0 = ca.vertcat(w_exit0[0] - ca.sqrt(par("rope_length_m") ** 2 - dy**2), y_attach, 0)
+    e0 = (a0 - w_exit0) / par("rope_length_m")  # chord direction, winch -> anchor
+    n0 = ca.vertcat(-e0[1], e0[0], 0)  # chord normal pointing down in the x-y plane
+    mount = body_point(w_exit0)
+    winch = qv("winch")
+    along_mount = ca.dot(mount - w_exit0, e0)
+    r_drum = mount + (winch - along_mount) * e0
+    elements += [
+        MassPoint("winch", par("winch_mass_kg"), r_drum),
+        Spring("winch frame", winch - along_mount, par("winch_frame_stiffness_N_m"),
+               par("winch_frame_damping_N_s_m")),
+    ]
+    h_tree = par("anchor_cg_height_m")
+    eps_at = par("anchor_attachment_height_m") / h_tree  # root-plate lean: rigid stem
+    tree = qv("tree")
+    r_attach = a0 + ca.vertcat(eps_at * tree, 0, 0)
+    elements += [
+        # The tree's weight is carried by its roots and not part of its leaning stiffness.
+        MassPoint("anchor tree", par("anchor_mass_kg"),
+                  a0 + ca.vertcat(tree, h_tree - par("anchor_attachment_height_m"), 0),
+                  weighed=False),
+        Spring("anchor tree lean", tree, par("anchor_rotational_stiffness_N_m_rad") / h_tree**2,
+               par("anchor_damping_N_s_m")),
+    ]
+    chord = r_attach - r_drum
+    length = ca.norm_2(chord)
+    sag = qv("rope_sag")
+    # Parabolic sag: arc length exceeds the chord by 8 f_max^2 / (3 L) = 6 f_cg^2 / L.
+    stretch = length + 6 * sag**2 / length - par("rope_rest_length_m")
+    area = par("rope_metallic_area_mm2")
+    c_rope = par("rope_modulus_GPa") * area / par("rope_length_m")  # paper: c_r = E f / L
+    rope = OneSidedSpring("rope", stretch, c_rope, par("rope_damping_N_s_m"),
+                          width=par("rope_slack_smoothing_mm"))
+    m_rope = par("rope_linear_mass_kg_m") * par("rope_length_m")
+    elements += [
+        rope,
+        MassPoint("rope", m_rope, (r_drum + r_attach) / 2 + sag * n0),
+    ]
+    tension = _one_sided(rope, q, qd, theta, thetad)
+
+    col = collect(elements, q, qd, theta, thetad, g_vec)
+    system = MechanicalSystem(
+        q=q, qd=qd, theta=theta, thetad=thetad, thetadd=thetadd, z=z, p=p,
+        T=col.T, V=col.V, D=col.D, Q=col.Q, zdot=ca.vertcat(*zdot),
+    )
+    dynamics = assemble(system)
+    x, u = system.state, system.inputs
+
+    # --- outputs (SI): eqn. 12-16, the operational load (MODEL.md §5) and more
+    tangent = -chord / length + 6 * sag / length * n0  # rope leaving the anchor, downhill
+    cos_psi = ca.fabs(tangent[0]) / ca.norm_2(tangent)
+    head_b = tip_b + par("head_swing_arm_m") * g_dir
+    acc_head = ca.jtimes(ca.jtimes(head_b, theta, thetad), theta, thetad) + ca.jtimes(
+        ca.jtimes(head_b, theta, thetad), thetad, thetadd)
+    f_op = m_head * (g_vec - acc_head)
+    axis = ca.vertcat(-ca.sin(theta[0]), 0, ca.cos(theta[0]))
+    lift_moment = -ca.dot(ca.cross(head_b - pivot_b, f_op), axis)
+    signals = {
+        "rope_tension_N": tension,
+        "rope_stress_Pa": tension / area,
+        "rope_safety_factor": par("rope_breaking_force_kN") / ca.fmax(tension, 1e-9),
+        "anchor_safety_factor": par("anchor_capacity_kN") / ca.fmax(tension * cos_psi, 1e-9),
+        "rope_angle_at_anchor_rad": ca.acos(ca.fmin(cos_psi, 1.0)),
+        **{f"wheel{k + 1}_load_N": n for k, n in enumerate(normal_loads)},
+        **{f"wheel{k + 1}_friction_use": ca.norm_2(t) / ca.fmax(lim, 1e-9)
+           for k, (t, lim) in enumerate(zip(tangential, limits, strict=True))},
+        "operational_force_x_N": f_op[0],
+        "operational_force_y_N": f_op[1],
+        "operational_force_z_N": f_op[2],
+        "operational_force_N": ca.norm_2(f_op),
+        "boom_lifting_moment_N_m": lift_moment,
+        "rope_stretch_m": stretch,
+    }
+    outputs = ca.Function("outputs", [x, u, p], [ca.vertcat(*signals.values())],
+                          ["x", "u", "p"], ["y"])
+    statics = ca.Function(
+        "statics", [x, u, p],
+        [dynamics.generalized_force(x, u, p), tension, ca.vertcat(*normal_loads),
+         ca.horzcat(*tangential), ca.vertcat(*limits)],
+        ["x", "u", "p"], ["f", "tension", "normal", "tangential", "limit"],
+    )
+    return HarvesterModel(dynamics=dynamics, outputs=outputs, output_names=tuple(signals),
+                          statics=statics)
+
+
+def _one_sided(e: OneSidedSpring, q, qd, theta, thetad) -> ca.SX:
+    from .elements import one_sided_force
+
+    return one_sided_force(e, q, qd, theta, thetad)

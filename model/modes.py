@@ -1,0 +1,94 @@
+"""Linearisation at the initial state: natural frequencies and the RK4 step bound."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+
+import casadi as ca
+import numpy as np
+
+from .coordinates import COORDINATES, NQ
+from .harvester import HarvesterModel
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One eigenpair of the linearised model."""
+
+    frequency_hz: float  # damped natural frequency (0 for a real eigenvalue)
+    damping_ratio: float
+    eigenvalue: complex
+    dominant: tuple[tuple[str, float], ...]  # (coordinate, share of the mode's energy-like norm)
+
+
+@dataclass(frozen=True)
+class ModalAnalysis:
+    """Eigenvalues of ``d xdot / d x`` at the initial state, and what they imply for RK4."""
+
+    modes: tuple[Mode, ...]
+    eigenvalues: np.ndarray
+    fastest_rate: float  # largest |lambda| [1/s], including the slip relaxation
+
+    def rk4_step_bound(self) -> float:
+        """Largest step [s] for which every eigenvalue lies in RK4's stability region."""
+        return rk4_step_bound(np.append(self.eigenvalues, -self.fastest_rate))
+
+
+def rk4_amplification(z: np.ndarray) -> np.ndarray:
+    """|R(z)| of classical RK4, ``R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24``."""
+    return np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
+
+
+def rk4_step_bound(eigenvalues: np.ndarray) -> float:
+    """Bisection for the largest stable step (|R(h lambda)| <= 1 for all lambda)."""
+    lam = np.asarray(eigenvalues)
+    lam = lam[np.abs(lam) > 1e-9]
+    if lam.size == 0:
+        return np.inf
+    lo, hi = 0.0, 3.0 / np.max(np.abs(lam))
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if np.max(rk4_amplification(mid * lam)) <= 1 + 1e-12:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@cache
+def _jacobian_function(model: HarvesterModel) -> ca.Function:
+    rhs = model.dynamics.rhs
+    x = ca.SX.sym("x", rhs.sparsity_in(0).numel())
+    u = ca.SX.sym("u", rhs.sparsity_in(1).numel())
+    k = ca.SX.sym("k", rhs.sparsity_in(2).numel())
+    return ca.Function("A", [x, u, k], [ca.jacobian(rhs(x, u, k), x)])
+
+
+def modal_analysis(model: HarvesterModel, x0: np.ndarray, u0: np.ndarray, k: np.ndarray,
+                   slip_rate: float) -> ModalAnalysis:
+    """Eigen-analysis of the model linearised at ``(x0, u0)``.
+
+    ``slip_rate`` [1/s] is the relaxation rate of a sliding contact (1 / the friction
+    relaxation time): zero in the linearisation at rest, it bounds the step once a wheel
+    slides, so it enters the step bound.
+    """
+    A = np.asarray(_jacobian_function(model)(x0, u0, k))
+    lam, vec = np.linalg.eig(A)
+    modes = []
+    for i in np.argsort(np.abs(lam)):
+        li = lam[i]
+        if li.imag < 0:
+            continue  # one of each conjugate pair
+        shape = np.abs(vec[:NQ, i])
+        if shape.sum() == 0:
+            continue  # pure internal (slip) state
+        share = shape / shape.sum()
+        top = np.argsort(share)[::-1][:3]
+        modes.append(Mode(
+            frequency_hz=abs(li.imag) / (2 * np.pi),
+            damping_ratio=float(-li.real / abs(li)) if abs(li) > 0 else 0.0,
+            eigenvalue=complex(li),
+            dominant=tuple((COORDINATES[j].name, float(share[j])) for j in top),
+        ))
+    return ModalAnalysis(tuple(modes), lam, max(float(np.max(np.abs(lam))), slip_rate))

@@ -1,0 +1,319 @@
+"""Model parameters: definitions (name with unit, range, meaning) and validated sets.
+
+Names carry their boundary unit (``rope_length_m``, ``pretension_kN``); values are kept
+in those units in a ``ParameterSet`` and converted to SI for the model. Values and their
+sources live in one module per set under ``model/parameter_sets``. A user's TOML file
+overrides any subset, starting from a built-in set (``base = "paper-fit"``).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+
+class ParameterError(ValueError):
+    """An invalid parameter name, type or value (exit code 2 on the command line)."""
+
+
+@dataclass(frozen=True)
+class ParameterDef:
+    """One model input.
+
+    Attributes
+    ----------
+    key : str
+        Name with its unit, as in the TOML file and on the command line.
+    group : str
+        TOML table it belongs to.
+    unit : str
+        Unit at the boundary, for humans.
+    to_si : float
+        Factor from the boundary unit to SI.
+    low, high : float
+        Physically admissible range in boundary units.
+    low_open : bool
+        Whether ``low`` itself is excluded (e.g. masses and stiffnesses must be > 0).
+    description : str
+        Meaning and symbol (paper notation where there is one).
+    """
+
+    key: str
+    group: str
+    unit: str
+    to_si: float
+    low: float
+    high: float
+    low_open: bool
+    description: str
+
+
+def _d(key, group, unit, to_si, low, high, low_open, description) -> ParameterDef:
+    return ParameterDef(key, group, unit, to_si, low, high, low_open, description)
+
+
+INF = math.inf
+# fmt: off
+DEFINITIONS: tuple[ParameterDef, ...] = (
+    # site and soil
+    _d("slope_percent", "site", "%", 0.01, 0, 100, False, "ground slope a_s (100 % = 45 deg); SI value is tan a_s"),
+    _d("wheel_friction", "site", "-", 1.0, 0, 2, False, "Coulomb friction of braked wheels on soil mu_gr (Tab. 1 'wheel slip')"),
+    _d("soil_stiffness_N_m", "site", "N/m", 1.0, 0, INF, True, "vertical soil stiffness under one wheel c_gr"),
+    _d("soil_damping_N_s_m", "site", "N s/m", 1.0, 0, INF, False, "vertical soil damping under one wheel beta_gr"),
+    # harvester body and wheels
+    _d("harvester_mass_kg", "harvester", "kg", 1.0, 0, INF, True, "whole machine in working order incl. wheels, crane, head and winch"),
+    _d("wheel_mass_kg", "harvester", "kg", 1.0, 0, INF, True, "one wheel with tyre M_t"),
+    _d("frame_length_m", "harvester", "m", 1.0, 0, INF, True, "frame length L_f (body inertia)"),
+    _d("frame_width_m", "harvester", "m", 1.0, 0, INF, True, "frame width D_f (body inertia)"),
+    _d("body_height_m", "harvester", "m", 1.0, 0, INF, True, "height of the body's mass (body inertia)"),
+    _d("track_width_m", "harvester", "m", 1.0, 0, INF, True, "track width D_h"),
+    _d("axle_1_x_m", "harvester", "m", 1.0, -INF, INF, False, "front axle ahead of the c.g. x_t1"),
+    _d("axle_2_x_m", "harvester", "m", 1.0, -INF, INF, False, "middle axle ahead of the c.g. x_t2"),
+    _d("axle_3_x_m", "harvester", "m", 1.0, -INF, INF, False, "rear axle ahead of the c.g. x_t3"),
+    _d("cg_height_m", "harvester", "m", 1.0, 0, INF, True, "height of the body c.g. above the ground"),
+    _d("wheel_radius_m", "harvester", "m", 1.0, 0, INF, True, "loaded-free wheel radius"),
+    _d("suspension_stiffness_N_m", "harvester", "N/m", 1.0, 0, INF, True, "vertical suspension stiffness per wheel c_s"),
+    _d("suspension_damping_N_s_m", "harvester", "N s/m", 1.0, 0, INF, False, "vertical suspension damping per wheel beta_s"),
+    _d("axle_guidance_stiffness_N_m", "harvester", "N/m", 1.0, 0, INF, True, "longitudinal/lateral stiffness of the axle guiding a wheel"),
+    _d("axle_guidance_damping_N_s_m", "harvester", "N s/m", 1.0, 0, INF, False, "damping of the axle guidance"),
+    _d("tyre_stiffness_x_N_m", "harvester", "N/m", 1.0, 0, INF, True, "longitudinal tyre stiffness c_tx"),
+    _d("tyre_stiffness_y_N_m", "harvester", "N/m", 1.0, 0, INF, True, "radial tyre stiffness c_ty"),
+    _d("tyre_stiffness_z_N_m", "harvester", "N/m", 1.0, 0, INF, True, "lateral tyre stiffness c_tz"),
+    _d("tyre_damping_x_N_s_m", "harvester", "N s/m", 1.0, 0, INF, False, "longitudinal tyre damping beta_tx"),
+    _d("tyre_damping_y_N_s_m", "harvester", "N s/m", 1.0, 0, INF, False, "radial tyre damping beta_ty"),
+    _d("tyre_damping_z_N_s_m", "harvester", "N s/m", 1.0, 0, INF, False, "lateral tyre damping beta_tz"),
+    _d("friction_relaxation_time_s", "harvester", "s", 1.0, 0, INF, True, "slip regularisation: time for a sliding contact to shed excess force"),
+    _d("friction_smoothing_N", "harvester", "N", 1.0, 0, INF, True, "slip regularisation: width of the smooth onset above the friction limit"),
+    # crane, head and log
+    _d("manipulator_mass_kg", "crane", "kg", 1.0, 0, INF, True, "manipulator (links and cylinders) M_m"),
+    _d("head_mass_kg", "crane", "kg", 1.0, 0, INF, True, "harvester head M_hh"),
+    _d("crane_base_x_m", "crane", "m", 1.0, -INF, INF, False, "column foot ahead of the body c.g."),
+    _d("crane_base_y_m", "crane", "m", 1.0, -INF, INF, False, "column foot above the body c.g."),
+    _d("link_1_length_m", "crane", "m", 1.0, 0, INF, False, "column height L1"),
+    _d("link_2_length_m", "crane", "m", 1.0, 0, INF, True, "boom length L2"),
+    _d("link_3_length_m", "crane", "m", 1.0, 0, INF, True, "handle length L3"),
+    _d("link_4_length_m", "crane", "m", 1.0, 0, INF, False, "retracted telescope length L4"),
+    _d("crane_stiffness_N_m", "crane", "N/m", 1.0, 0, INF, True, "effective crane stiffness at the manipulator c.g. (cylinders c_hi and link bending)"),
+    _d("crane_damping_N_s_m", "crane", "N s/m", 1.0, 0, INF, False, "effective crane damping (cylinders beta_hi)"),
+    _d("head_mount_stiffness_N_m", "crane", "N/m", 1.0, 0, INF, True, "stiffness between crane tip and head"),
+    _d("head_mount_damping_N_s_m", "crane", "N s/m", 1.0, 0, INF, False, "damping between crane tip and head"),
+    _d("head_swing_arm_m", "crane", "m", 1.0, 0, INF, True, "distance from the head's pivot to the head + log c.g."),
+    _d("head_damper_N_m_s_rad", "crane", "N m s/rad", 1.0, 0, INF, False, "rotational damper against head swing F_d"),
+    _d("log_length_m", "crane", "m", 1.0, 0, INF, False, "log length l_tr"),
+    _d("log_diameter_m", "crane", "m", 1.0, 0, INF, False, "log mean diameter"),
+    _d("log_density_kg_m3", "crane", "kg/m3", 1.0, 0, INF, False, "wood density of the log rho_tr"),
+    # winch and rope
+    _d("winch_mass_kg", "rope", "kg", 1.0, 0, INF, True, "winch with wound rope M_w"),
+    _d("winch_x_m", "rope", "m", 1.0, -INF, INF, False, "rope exit on the winch, ahead of the body c.g."),
+    _d("winch_y_m", "rope", "m", 1.0, -INF, INF, False, "rope exit on the winch, above the body c.g."),
+    _d("winch_frame_stiffness_N_m", "rope", "N/m", 1.0, 0, INF, True, "winch frame stiffness along the rope c_w"),
+    _d("winch_frame_damping_N_s_m", "rope", "N s/m", 1.0, 0, INF, False, "winch frame damping along the rope"),
+    _d("rope_length_m", "rope", "m", 1.0, 0, INF, True, "free rope length from winch to anchor tree L_r"),
+    _d("rope_diameter_mm", "rope", "mm", 1e-3, 0, INF, True, "nominal rope diameter d_r"),
+    _d("rope_metallic_area_mm2", "rope", "mm2", 1e-6, 0, INF, True, "total cross-section of the wires f_r"),
+    _d("rope_modulus_GPa", "rope", "GPa", 1e9, 0, INF, True, "rope modulus on the metallic area E_r (c_r = E_r f_r / L_r)"),
+    _d("rope_breaking_force_kN", "rope", "kN", 1e3, 0, INF, True, "minimum breaking force of the rope T_r"),
+    _d("rope_linear_mass_kg_m", "rope", "kg/m", 1.0, 0, INF, True, "rope mass per metre (g_r / g)"),
+    _d("rope_damping_N_s_m", "rope", "N s/m", 1.0, 0, INF, False, "rope axial damping"),
+    _d("rope_slack_smoothing_mm", "rope", "mm", 1e-3, 0, INF, True, "width of the smooth taut/slack transition of the rope"),
+    _d("pretension_kN", "rope", "kN", 1e3, 0, INF, False, "pre-tension of the rope S_r0"),
+    # anchor tree
+    _d("anchor_tree_height_m", "anchor", "m", 1.0, 0, INF, True, "anchor tree height H_at"),
+    _d("anchor_tree_diameter_m", "anchor", "m", 1.0, 0, INF, True, "anchor tree diameter D_at"),
+    _d("anchor_mass_kg", "anchor", "kg", 1.0, 0, INF, True, "anchor tree mass M_at (concentrated at its c.g.)"),
+    _d("anchor_cg_height_m", "anchor", "m", 1.0, 0, INF, True, "height of the anchor tree's c.g."),
+    _d("anchor_attachment_height_m", "anchor", "m", 1.0, 0, INF, True, "height at which the rope is tied to the tree"),
+    _d("anchor_rotational_stiffness_N_m_rad", "anchor", "N m/rad", 1.0, 0, INF, True, "stiffness of the tree (root plate and stem) against leaning"),
+    _d("anchor_damping_N_s_m", "anchor", "N s/m", 1.0, 0, INF, False, "damping of the tree at its c.g. beta_at"),
+    _d("anchor_capacity_kN", "anchor", "kN", 1e3, 0, INF, True, "critical uprooting force of the anchor F_at"),
+)
+# fmt: on
+DEFINITION_BY_KEY: Mapping[str, ParameterDef] = MappingProxyType({d.key: d for d in DEFINITIONS})
+KEYS: tuple[str, ...] = tuple(d.key for d in DEFINITIONS)
+GROUPS: tuple[str, ...] = tuple(dict.fromkeys(d.group for d in DEFINITIONS))
+
+
+@dataclass(frozen=True)
+class ParameterSet:
+    """A complete, validated set of model inputs (boundary units).
+
+    Attributes
+    ----------
+    values : Mapping[str, float]
+        One value per key of ``DEFINITIONS``.
+    sources : Mapping[str, str]
+        Where each value comes from (paper table, literature, estimate with reasoning, or
+        the user's file).
+    name : str
+        The built-in set or file it came from.
+    """
+
+    values: Mapping[str, float]
+    sources: Mapping[str, str]
+    name: str = "custom"
+
+    def __post_init__(self) -> None:
+        missing = [k for k in KEYS if k not in self.values]
+        if missing:
+            raise ParameterError(f"parameter set '{self.name}' lacks: {', '.join(missing)}")
+        for key, value in self.values.items():
+            _check_value(key, value, self.name)
+        _check_consistency(self.values, self.name)
+
+    def __getitem__(self, key: str) -> float:
+        return self.values[_known(key, self.name)]
+
+    def si(self, key: str) -> float:
+        """Value of ``key`` in SI units."""
+        return self[key] * DEFINITION_BY_KEY[key].to_si
+
+    def vector(self) -> np.ndarray:
+        """All values in SI, in the order of ``KEYS`` (the model's parameter vector)."""
+        return np.array([self.si(k) for k in KEYS])
+
+    def replace(self, source: str = "override", name: str | None = None, **changes: float) -> ParameterSet:
+        """A copy with some values changed (validated)."""
+        for k in changes:
+            _known(k, name or self.name)
+        values = {**self.values, **{k: float(v) for k, v in changes.items()}}
+        sources = {**self.sources, **dict.fromkeys(changes, source)}
+        return ParameterSet(values, sources, name or self.name)
+
+    def as_dict(self) -> dict[str, dict[str, float]]:
+        """Values grouped by TOML table, for result files."""
+        out: dict[str, dict[str, float]] = {g: {} for g in GROUPS}
+        for d in DEFINITIONS:
+            out[d.group][d.key] = self.values[d.key]
+        return out
+
+
+def _known(key: str, where: str) -> str:
+    if key not in DEFINITION_BY_KEY:
+        close = difflib.get_close_matches(key, KEYS, n=1, cutoff=0.5)
+        hint = f"; did you mean '{close[0]}'?" if close else ""
+        raise ParameterError(f"{where}: unknown parameter '{key}'{hint}")
+    return key
+
+
+def _check_value(key: str, value: Any, where: str) -> None:
+    d = DEFINITION_BY_KEY[_known(key, where)]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ParameterError(
+            f"{where}: '{key}' must be a number [{d.unit}], got {type(value).__name__} {value!r}"
+        )
+    if not math.isfinite(value):
+        raise ParameterError(f"{where}: '{key}' must be finite, got {value}")
+    below = value <= d.low if d.low_open else value < d.low
+    if below or value > d.high:
+        lo = "(" if d.low_open else "["
+        hi = f"{d.high:g}]" if math.isfinite(d.high) else "inf)"
+        raise ParameterError(
+            f"{where}: '{key}' = {value:g} {d.unit} is outside the admissible range "
+            f"{lo}{d.low:g}, {hi} ({d.description})"
+        )
+
+
+def _check_consistency(v: Mapping[str, float], where: str) -> None:
+    if v["pretension_kN"] >= v["rope_breaking_force_kN"]:
+        raise ParameterError(
+            f"{where}: 'pretension_kN' = {v['pretension_kN']:g} kN must be below the rope's "
+            f"breaking force 'rope_breaking_force_kN' = {v['rope_breaking_force_kN']:g} kN"
+        )
+    fixed = (v["manipulator_mass_kg"] + v["head_mass_kg"] + 6 * v["wheel_mass_kg"]
+             + v["winch_mass_kg"])
+    if fixed >= v["harvester_mass_kg"]:
+        raise ParameterError(
+            f"{where}: 'harvester_mass_kg' = {v['harvester_mass_kg']:g} kg must exceed the "
+            f"crane, head, six wheels and winch it includes ({fixed:g} kg)"
+        )
+    for h in ("anchor_attachment_height_m", "anchor_cg_height_m"):
+        if v[h] > v["anchor_tree_height_m"]:
+            raise ParameterError(f"{where}: '{h}' = {v[h]:g} m exceeds the tree height "
+                                 f"'anchor_tree_height_m' = {v['anchor_tree_height_m']:g} m")
+
+
+# ---------------------------------------------------------------------------------------
+# Built-in sets and TOML files
+
+def builtin_names() -> tuple[str, ...]:
+    """Names of the built-in parameter sets."""
+    from .parameter_sets import BUILTIN
+
+    return tuple(BUILTIN)
+
+
+def builtin(name: str) -> ParameterSet:
+    """A built-in parameter set by name (``paper``, ``paper-fit``)."""
+    from .parameter_sets import BUILTIN
+
+    if name not in BUILTIN:
+        close = difflib.get_close_matches(name, list(BUILTIN), n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else ""
+        raise ParameterError(
+            f"unknown parameter set '{name}' (built-in: {', '.join(BUILTIN)}){hint}"
+        )
+    values, sources = BUILTIN[name]()
+    return ParameterSet(values, sources, name)
+
+
+def load_parameters(config: str | Path | None = None) -> ParameterSet:
+    """A built-in set by name, or a TOML file of overrides (``None``: ``paper``).
+
+    A TOML file may name its starting set with ``base = "paper-fit"`` (default ``paper``)
+    and give any parameter either at the top level or in its table (``[rope]``, ...).
+    """
+    if config is None:
+        return builtin("paper")
+    if str(config) in builtin_names():
+        return builtin(str(config))
+    path = Path(config)
+    if not path.exists():
+        raise ParameterError(
+            f"'{config}' is neither a built-in parameter set ({', '.join(builtin_names())}) "
+            "nor an existing TOML file"
+        )
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"{path}: not valid TOML ({exc})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ParameterError(f"{path}: cannot read ({exc})") from None
+    return parameters_from_mapping(data, source=str(path))
+
+
+def parameters_from_mapping(data: Mapping[str, Any], source: str = "overrides") -> ParameterSet:
+    """Apply a parsed TOML mapping (flat or grouped) to its ``base`` set."""
+    data = dict(data)
+    base = data.pop("base", "paper")
+    if not isinstance(base, str):
+        raise ParameterError(f"{source}: 'base' must be the name of a built-in set")
+    flat: dict[str, Any] = {}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            if key not in GROUPS:
+                close = difflib.get_close_matches(key, GROUPS, n=1)
+                hint = f"; did you mean '[{close[0]}]'?" if close else ""
+                raise ParameterError(
+                    f"{source}: unknown table [{key}] (tables: {', '.join(GROUPS)}){hint}"
+                )
+            for k, v in value.items():
+                d = DEFINITION_BY_KEY.get(_known(k, f"{source} [{key}]"))
+                if d.group != key:
+                    raise ParameterError(
+                        f"{source}: '{k}' belongs in table [{d.group}], not [{key}]"
+                    )
+                flat[k] = v
+        else:
+            _known(key, source)
+            flat[key] = value
+    for k, v in flat.items():
+        _check_value(k, v, source)
+    return builtin(base).replace(source=source, name=Path(source).stem, **flat)
