@@ -16,17 +16,21 @@ import casadi as ca
 
 
 def ramp(x: ca.SX, width: ca.SX) -> ca.SX:
-    """C1 ramp: 0 for x <= 0, x^2/(2w) on (0, w), x - w/2 beyond (no branch on the state)."""
+    """C1 ramp: exactly 0 for x <= 0 and exactly x for x >= w, a cubic blend between.
+
+    ``2 x^2 / w - x^3 / w^2`` on (0, w) matches value and slope at both ends; written
+    with fmin/fmax, so there is no branch on the state and AD sees a C1 function.
+    """
     y = ca.fmax(x, 0)
     r = ca.fmin(y, width)
-    return r**2 / (2 * width) + (y - r)
+    return 2 * r**2 / width - r**3 / width**2 + (y - r)
 
 
 def ramp_integral(x: ca.SX, width: ca.SX) -> ca.SX:
     """Antiderivative of ``ramp`` (zero for x <= 0): the potential of a one-sided spring."""
     y = ca.fmax(x, 0)
     r = ca.fmin(y, width)
-    return r**3 / (6 * width) + (y - r) * (y + r) / 2 - width * (y - r) / 2
+    return 2 * r**3 / (3 * width) - r**4 / (4 * width**2) + (y - r) * (y + r) / 2
 
 
 @dataclass(frozen=True)
@@ -67,10 +71,11 @@ class OneSidedSpring:
     """A Kelvin–Voigt element that only pushes (contact) or only pulls (rope).
 
     ``deformation`` > 0 is the loaded sense (compression of a tyre, stretch of a rope).
-    Force ``F = ramp(c d + beta d')`` >= 0: the elastic part ``c ramp(d)`` is a potential
-    (``c ramp_integral(d)``), the damping and the floor at zero act as forces. Exactly zero
-    when unloaded (a slack rope carries nothing, a lifted wheel carries nothing); the
-    ``width`` of the C1 transition is a documented regularisation.
+    Force ``F = ramp(c ramp(d) + beta d')`` >= 0: the elastic part ``c ramp(d)`` is a
+    potential (``c ramp_integral(d)``), the damping and the floor at zero act as forces.
+    Exactly zero when unloaded (a slack rope carries nothing, a lifted wheel carries
+    nothing) and exactly ``c d + beta d'`` once loaded beyond ``width``, the documented
+    regularisation of the C1 transition.
     """
 
     name: str

@@ -214,11 +214,15 @@ def build_model() -> HarvesterModel:
         wd = qd[INDEX[f"wheel{k + 1}_x"] : INDEX[f"wheel{k + 1}_x"] + 3]
         f_damp = ca.vertcat(par("tyre_damping_x_N_s_m") * (wd[0] - slip_rate[0]),
                             par("tyre_damping_z_N_s_m") * (wd[2] - slip_rate[1]))
-        f_tyre = f_el + f_damp
         gf = ca.SX.zeros(NQ)
-        gf[INDEX[f"wheel{k + 1}_x"]] = -f_tyre[0]
-        gf[INDEX[f"wheel{k + 1}_z"]] = -f_tyre[1]
-        elements.append(GeneralizedForce(f"tyre tangential {k + 1}", gf))
+        gf[INDEX[f"wheel{k + 1}_x"]] = -f_damp[0]
+        gf[INDEX[f"wheel{k + 1}_z"]] = -f_damp[1]
+        elements += [
+            # Elastic part: a potential with the contact patch (slip state) as its anchor.
+            Spring(f"tyre {k + 1} x", w[0] - sx, par("tyre_stiffness_x_N_m"), ca.SX(0)),
+            Spring(f"tyre {k + 1} z", w[2] - sz, par("tyre_stiffness_z_N_m"), ca.SX(0)),
+            GeneralizedForce(f"tyre damping {k + 1}", gf),
+        ]
         normal_loads.append(n_k)
         tangential.append(f_el)
         limits.append(mu * n_k)

@@ -124,7 +124,7 @@ DEFINITIONS: tuple[ParameterDef, ...] = (
     _d("rope_linear_mass_kg_m", "rope", "kg/m", 1.0, 0, INF, True, "rope mass per metre (g_r / g)"),
     _d("rope_damping_N_s_m", "rope", "N s/m", 1.0, 0, INF, False, "rope axial damping"),
     _d("rope_slack_smoothing_mm", "rope", "mm", 1e-3, 0, INF, True, "width of the smooth taut/slack transition of the rope"),
-    _d("pretension_kN", "rope", "kN", 1e3, 0, INF, False, "pre-tension of the rope S_r0"),
+    _d("pretension_kN", "rope", "kN", 1e3, 0, INF, True, "pre-tension of the rope S_r0 (> 0: the rope hangs under its own weight)"),
     # anchor tree
     _d("anchor_tree_height_m", "anchor", "m", 1.0, 0, INF, True, "anchor tree height H_at"),
     _d("anchor_tree_diameter_m", "anchor", "m", 1.0, 0, INF, True, "anchor tree diameter D_at"),

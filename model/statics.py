@@ -82,6 +82,9 @@ def initial_state(model: HarvesterModel, params: ParameterSet, u0: np.ndarray) -
     c_rope = params.si("rope_modulus_GPa") * params.si("rope_metallic_area_mm2") / params.si(
         "rope_length_m")
     guess = np.concatenate([_settled_guess(params), [params.si("rope_length_m") - s_r0 / c_rope]])
+    # A light rope sags: start from the taut-string sag of its own weight.
+    m_rope = params["rope_linear_mass_kg_m"] * params["rope_length_m"]
+    guess[INDEX["rope_sag"]] = m_rope * 9.81 * params["rope_length_m"] / (12 * s_r0)
     sol1 = _newton(g1, guess, "no-slip equilibrium")
     q1, rest1 = sol1[:NQ], float(sol1[NQ])
     p_full = np.concatenate([pu, [rest1]])

@@ -35,7 +35,7 @@ VALUES: dict[str, tuple[float, str]] = {
     "tyre_damping_x_N_s_m": (1.0e4, "estimate: ~5 % damping of the machine's pitch and surge on its tyres"),
     "tyre_damping_y_N_s_m": (1.5e4, "estimate: tyre hysteresis, ~5 % damping of the machine's roll and bounce on its wheels"),
     "tyre_damping_z_N_s_m": (6.0e3, "estimate: ~5 % damping of the machine's lateral and yaw modes"),
-    "friction_relaxation_time_s": (1.0e-3, "regularisation (MODEL.md §4): an overloaded contact sheds its excess in ~1 ms; results change < 0.1 % when halved (tested)"),
+    "friction_relaxation_time_s": (2.5e-4, "regularisation (MODEL.md §4): an overloaded contact sheds its excess in 0.25 ms; the peak tension changes < 0.3 % when halved (tested)"),
     "friction_smoothing_N": (10.0, "regularisation: smooth onset of slip over 10 N above mu N (~0.05 % of a wheel's limit)"),
     # crane
     "manipulator_mass_kg": (2100.0, f"{PAPER}: M_m"),
