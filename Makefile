@@ -20,7 +20,7 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 	touch $@ $(VENV)/.installed-base
 
 run: $(VENV)/.installed-base
-	$(BIN)/anchorsim plan --out $(OUT)/plan
+	$(BIN)/anchorsim simulate --out $(OUT)/simulate
 
 lint: $(VENV)/.installed-test
 	$(BIN)/ruff check --output-format concise .

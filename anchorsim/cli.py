@@ -28,9 +28,18 @@ class UnsafeResultError(RuntimeError):
 
 
 def _input_error_types() -> tuple[type[BaseException], ...]:
+    from model.parameters import ParameterError
+    from model.simulation import UnstableStepError
     from trajectories import PlanError
 
-    return (PlanError,)
+    return (PlanError, ParameterError, UnstableStepError)
+
+
+def _unsafe_error_types() -> tuple[type[BaseException], ...]:
+    from model.integrate import DivergenceError
+    from model.statics import EquilibriumError
+
+    return (UnsafeResultError, DivergenceError, EquilibriumError)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -87,6 +96,91 @@ def plan(plan_name: str, rate_hz: float, out_dir: Path, no_plots: bool) -> None:
                + ("" if no_plots else ", plan.png"))
 
 
+CONFIG_OPTION = click.option(
+    "--config", default=None, metavar="paper|paper-fit|FILE.toml",
+    help="Parameter set: a built-in name or a TOML file of overrides (default: paper).",
+)
+PLAN_OPTION = click.option(
+    "--plan", "plan_name", default="paper", show_default=True, metavar="paper|idle|FILE.json",
+    help="Crane motion plan: a built-in name or a plan file.",
+)
+
+
+def _parameters(config: str | None, slope: float | None, pretension: float | None):  # noqa: ANN202
+    from model.parameters import load_parameters
+
+    params = load_parameters(config)
+    changes = {k: v for k, v in (("slope_percent", slope), ("pretension_kN", pretension))
+               if v is not None}
+    return params.replace(source="command line", **changes) if changes else params
+
+
+@cli.command()
+@CONFIG_OPTION
+@PLAN_OPTION
+@click.option("--slope-percent", "slope", type=float, default=None, metavar="X",
+              help="Override the ground slope [%] (100 % = 45 deg).")
+@click.option("--pretension-kN", "pretension", type=float, default=None, metavar="X",
+              help="Override the rope pre-tension S_r0 [kN].")
+@click.option("--dt", type=float, default=1e-4, show_default=True, metavar="SECONDS",
+              help="Fixed RK4 time step [s].")
+@click.option("--duration", type=float, default=None, metavar="SECONDS",
+              help="Simulated time [s] (default: the plan's; longer keeps the crane still).")
+@click.option("--required-rope-factor", type=float, default=2.0, show_default=True,
+              metavar="N", help="Required rope margin [n_r] (breaking force / tension).")
+@click.option("--required-anchor-factor", type=float, default=2.0, show_default=True,
+              metavar="N", help="Required anchor margin [n_at] (uprooting force / pull).")
+@click.option("--csv-rate", type=click.FloatRange(min=0, min_open=True), default=1000.0,
+              show_default=True, metavar="HZ",
+              help="Sampling rate of timeseries.csv [Hz]; the parquet file has every step.")
+@click.option("--fail-unsafe", is_flag=True,
+              help="Exit with code 3 when a margin is not met or a wheel lifts off.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("out/simulate"), show_default=True, metavar="DIR",
+              help="Output folder.")
+@click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
+def simulate(config, plan_name, slope, pretension, dt, duration, required_rope_factor,  # noqa: ANN001
+             required_anchor_factor, csv_rate, fail_unsafe, out_dir, no_plots) -> None:
+    """Simulate one crane operation: rope tension, margins, displacements, wheel loads.
+
+    With no options: the paper's baseline (Tab. 1 parameters, Tab. 2 motion, 0.1 ms).
+    Writes DIR/timeseries.parquet (every step), DIR/timeseries.csv (at --csv-rate),
+    DIR/summary.json (key figures, Tab. 3 beside the paper, all inputs, version) and the
+    plots of the paper's Fig. 2, 3, S3-S5 and S6.
+    """
+    from .api import run_simulation
+
+    params = _parameters(config, slope, pretension)
+    run_simulation(params, plan_name, dt=dt, duration=duration, out_dir=out_dir,
+                   plots=not no_plots, csv_rate=csv_rate,
+                   required_rope_factor=required_rope_factor,
+                   required_anchor_factor=required_anchor_factor,
+                   fail_unsafe=fail_unsafe, echo=click.echo)
+
+
+@cli.command()
+@CONFIG_OPTION
+@PLAN_OPTION
+@click.option("--slope-percent", "slope", type=float, default=None, metavar="X",
+              help="Override the ground slope [%].")
+@click.option("--pretension-kN", "pretension", type=float, default=None, metavar="X",
+              help="Override the rope pre-tension S_r0 [kN].")
+@click.option("--dt", type=float, default=1e-4, show_default=True, metavar="SECONDS",
+              help="Time step [s] to check against RK4's stability bound.")
+@click.option("--max-hz", type=float, default=300.0, show_default=True, metavar="HZ",
+              help="List modes up to this frequency [Hz].")
+def modes(config, plan_name, slope, pretension, dt, max_hz) -> None:  # noqa: ANN001
+    """Natural frequencies of the model linearised at its initial state.
+
+    Each mode with its damping ratio and dominant coordinates, and the RK4 stability bound
+    for the time step.
+    """
+    from .api import run_modes
+
+    params = _parameters(config, slope, pretension)
+    click.echo(run_modes(params, plan_name, dt=dt, max_hz=max_hz))
+
+
 def format_phase_table(motion) -> str:
     """Resolved phases per link, with Tab. 2's printed values beside them."""
     from trajectories.reference import TAB2_PRINTED
@@ -126,8 +220,8 @@ def main(argv: list[str] | None = None) -> int:
     except click.exceptions.Abort:
         click.echo("aborted", err=True)
         return EXIT_INTERNAL
-    except UnsafeResultError as exc:
-        click.echo(f"unsafe: {exc}", err=True)
+    except _unsafe_error_types() as exc:
+        click.echo(f"unsafe or infeasible: {exc}", err=True)
         return EXIT_UNSAFE
     except _input_error_types() as exc:
         click.echo(f"error: {exc}", err=True)

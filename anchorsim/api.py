@@ -1,0 +1,167 @@
+"""Application functions behind the command line: run, judge, write results."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from model.parameters import ParameterSet
+from model.simulation import SimulationResult, simulate
+from trajectories import MotionPlan, load_plan, plan_to_dict
+
+from .output import atomic_output_dir, provenance
+
+
+def safety_verdict(summary: dict[str, Any], required_rope: float, required_anchor: float,
+                   min_wheel_load_kN: float = 0.0) -> dict[str, Any]:
+    """Eqn. 17-18 and lift-off: which requirement holds, and the verdict."""
+    checks = {
+        "rope_margin": {"required": required_rope,
+                        "achieved": summary["rope_safety_factor"]["min"]},
+        "anchor_margin": {"required": required_anchor,
+                          "achieved": summary["anchor_safety_factor"]["min"]},
+        "wheel_contact": {"required_min_kN": min_wheel_load_kN,
+                          "achieved_min_kN": summary["min_wheel_load_kN"]},
+    }
+    checks["rope_margin"]["ok"] = checks["rope_margin"]["achieved"] >= required_rope
+    checks["anchor_margin"]["ok"] = checks["anchor_margin"]["achieved"] >= required_anchor
+    checks["wheel_contact"]["ok"] = summary["min_wheel_load_kN"] > min_wheel_load_kN
+    return {"checks": checks, "safe": all(c["ok"] for c in checks.values())}
+
+
+def simulation_report(res: SimulationResult, required_rope: float,
+                      required_anchor: float) -> dict[str, Any]:
+    """summary.json content: key figures, verdict, inputs and provenance."""
+    summary = res.summary()
+    summary["safety"] = safety_verdict(summary, required_rope, required_anchor)
+    inputs = {
+        "parameter_set": res.params.name,
+        "parameters": res.params.as_dict(),
+        "parameter_sources": dict(res.params.sources),
+        "plan": plan_to_dict(res.plan),
+        "time_step_s": res.dt,
+        "duration_s": float(res.time[-1]),
+        "required_rope_safety_factor": required_rope,
+        "required_anchor_safety_factor": required_anchor,
+    }
+    return {**summary, "provenance": provenance(inputs)}
+
+
+def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
+                   duration: float | None, out_dir: Path, plots: bool = True,
+                   csv_rate: float = 1000.0, required_rope_factor: float = 2.0,
+                   required_anchor_factor: float = 2.0, fail_unsafe: bool = False,
+                   echo: Callable[[str], None] = print) -> SimulationResult:
+    """Simulate, write the result folder atomically and print the key figures."""
+    from tqdm import tqdm
+
+    from .cli import UnsafeResultError
+
+    plan = plan if isinstance(plan, MotionPlan) else load_plan(plan)
+    with tqdm(total=1, unit="step", unit_scale=True, desc="simulating", leave=False,
+              disable=None) as bar:
+
+        def progress(done: int, total: int) -> None:
+            bar.total = total
+            bar.n = done
+            bar.refresh()
+
+        res = simulate(params, plan, dt=dt, duration=duration, progress=progress)
+    report = simulation_report(res, required_rope_factor, required_anchor_factor)
+    df = res.frame()
+    every = max(1, round(1.0 / (csv_rate * dt)))
+    with atomic_output_dir(out_dir) as tmp:
+        df.to_parquet(tmp / "timeseries.parquet", index=False)
+        df.iloc[::every].to_csv(tmp / "timeseries.csv", index=False, float_format="%.9g")
+        (tmp / "summary.json").write_text(json.dumps(report, indent=2, default=_json) + "\n")
+        names = []
+        if plots:
+            from model.plotting import save_figures
+
+            names = save_figures(res, tmp)
+    echo(format_summary(report))
+    echo(f"wrote {out_dir}/: timeseries.parquet ({len(df)} rows), timeseries.csv "
+         f"(every {every} steps), summary.json" + (f", {len(names)} plots" if names else ""))
+    if fail_unsafe and not report["safety"]["safe"]:
+        raise UnsafeResultError(_unsafe_reasons(report["safety"]))
+    return res
+
+
+def format_summary(report: dict[str, Any]) -> str:
+    """A few lines a forestry engineer reads first."""
+    t, s = report["rope_tension_kN"], report["safety"]["checks"]
+    init = report["initial_state"]
+    lines = [
+        f"rope tension   min {t['min']:.2f}  mean {t['mean']:.2f}  max {t['max']:.2f} kN "
+        f"(initial {init['rope_tension_kN']:.2f} kN"
+        + (", pre-tension below the static need: friction at its limit" if init[
+            "friction_saturated"] else "") + ")",
+        f"rope margin    n_r,min  = {s['rope_margin']['achieved']:.2f} "
+        f"(required {s['rope_margin']['required']:g}) {'ok' if s['rope_margin']['ok'] else 'NOT MET'}",
+        f"anchor margin  n_at,min = {s['anchor_margin']['achieved']:.2f} "
+        f"(required {s['anchor_margin']['required']:g}) "
+        f"{'ok' if s['anchor_margin']['ok'] else 'NOT MET'}",
+        f"harvester slide along the slope {report['harvester_slide_mm']:.1f} mm; smallest wheel "
+        f"load {report['min_wheel_load_kN']:.1f} kN"
+        + (" (a wheel lifts off)" if not s["wheel_contact"]["ok"] else ""),
+        "verdict: " + ("SAFE" if report["safety"]["safe"] else
+                       "UNSAFE: " + _unsafe_reasons(report["safety"])),
+    ]
+    return "\n".join(lines)
+
+
+def _unsafe_reasons(safety: dict[str, Any]) -> str:
+    c = safety["checks"]
+    out = []
+    if not c["rope_margin"]["ok"]:
+        out.append(f"rope margin {c['rope_margin']['achieved']:.2f} < {c['rope_margin']['required']:g}")
+    if not c["anchor_margin"]["ok"]:
+        out.append(f"anchor margin {c['anchor_margin']['achieved']:.2f} < "
+                   f"{c['anchor_margin']['required']:g}")
+    if not c["wheel_contact"]["ok"]:
+        out.append("a wheel lifts off")
+    return "; ".join(out)
+
+
+def run_modes(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
+              max_hz: float = 300.0) -> str:
+    """Modal table of the linearised model and the RK4 step bound, as text."""
+    import numpy as np
+
+    from model.modes import modal_analysis, rk4_amplification
+    from model.simulation import compiled_integrator, plan_inputs
+    from model.statics import initial_state
+
+    plan = plan if isinstance(plan, MotionPlan) else load_plan(plan)
+    model, _ = compiled_integrator()
+    u0 = plan_inputs(plan)(np.array([0.0]))[0]
+    init = initial_state(model, params, u0)
+    k = model.dynamics.constants(init.p)
+    modal = modal_analysis(model, init.x0, u0, k, 1.0 / params["friction_relaxation_time_s"])
+    lines = [f"Modes of '{params.name}' at {params['slope_percent']:.1f} % slope, linearised at "
+             "the initial equilibrium (crane in the plan's start pose)",
+             f"{'f [Hz]':>9} {'zeta':>6}  dominant coordinates (share)"]
+    for m in modal.modes:
+        if 0 < m.frequency_hz <= max_hz:
+            dom = ", ".join(f"{n} {s:.0%}" for n, s in m.dominant if s >= 0.05)
+            lines.append(f"{m.frequency_hz:9.3f} {m.damping_ratio:6.3f}  {dom}")
+    bound = modal.rk4_step_bound()
+    worst = float(np.max(rk4_amplification(dt * np.append(modal.eigenvalues,
+                                                          -modal.fastest_rate))))
+    lines.append(f"fastest rate {modal.fastest_rate:.4g} 1/s (incl. slip relaxation "
+                 f"{1 / params['friction_relaxation_time_s']:.4g} 1/s)")
+    lines.append(f"RK4 stability bound: dt <= {bound:.3g} s; dt = {dt:g} s is "
+                 + ("stable" if dt <= bound else "UNSTABLE")
+                 + f" (largest |R(h lambda)| = {worst:.6f})")
+    return "\n".join(lines)
+
+
+def _json(o: Any) -> Any:
+    if isinstance(o, float) and not math.isfinite(o):
+        return str(o)
+    if hasattr(o, "item"):
+        return o.item()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

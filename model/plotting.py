@@ -1,0 +1,137 @@
+"""Plots of a simulation, after the paper's figures (matplotlib, no display needed)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
+
+from .simulation import SimulationResult, oscillation_ranges
+
+# The paper's four 0.05 s windows (Fig. S3-S5): boom alone, all four links, peak load,
+# telescope alone.
+WINDOWS = ((0.50, 0.55), (3.20, 3.25), (4.10, 4.15), (7.50, 7.55))
+
+
+def fig_forces(res: SimulationResult) -> Figure:
+    """Fig. 2: operational force on the head (components and modulus)."""
+    df = res.frame()
+    fig, ax = plt.subplots(figsize=(9, 4.5), constrained_layout=True)
+    for col, label in (("operational_force_x_kN", "F_x (downhill)"),
+                       ("operational_force_y_kN", "F_y (normal)"),
+                       ("operational_force_z_kN", "F_z (contour)"),
+                       ("operational_force_kN", "|F|")):
+        ax.plot(df["time_s"], df[col], label=label, lw=1.6 if col.endswith("e_kN") else 1.2)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("force on the crane tip [kN]")
+    ax.set_title("Operational load of head + log, M_G (g - p''), slope frame (paper Fig. 2)")
+    ax.grid(alpha=0.3)
+    ax.legend(ncol=4, fontsize=8)
+    return fig
+
+
+def fig_rope_tension(res: SimulationResult, required_rope: float = 2.0,
+                     required_anchor: float = 2.0) -> Figure:
+    """Fig. 3: rope tension with the limits the safety margins allow."""
+    df = res.frame()
+    p = res.params
+    fig, ax = plt.subplots(figsize=(9, 4.5), constrained_layout=True)
+    ax.plot(df["time_s"], df["rope_tension_kN"], color="C0", lw=1.3, label="rope tension S_r")
+    ax.axhline(p["pretension_kN"], color="0.5", ls=":", label=f"pre-tension {p['pretension_kN']:g} kN")
+    ax.axhline(p["rope_breaking_force_kN"] / required_rope, color="C3", ls="--",
+               label=f"rope limit T_r / [n_r={required_rope:g}]")
+    cos_psi = np.cos(np.radians(df["rope_angle_at_anchor_deg"].mean()))
+    ax.axhline(p["anchor_capacity_kN"] / (required_anchor * cos_psi), color="C1", ls="--",
+               label=f"anchor limit F_at / ([n_at={required_anchor:g}] cos psi)")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("rope tension [kN]")
+    ax.set_title(f"Rope tension at {p['slope_percent']:.1f} % slope ({res.params.name}; paper Fig. 3)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    return fig
+
+
+def fig_displacements(res: SimulationResult) -> Figure:
+    """Fig. S3-S5: tree, winch and head displacements, whole run and the paper's windows."""
+    df = res.frame()
+    rows = (("tree_mm", "anchor tree c.g. x [mm]"), ("winch_mm", "winch drum along rope [mm]"),
+            ("head_x_mm", "head + log x [mm]"), ("body_x_mm", "harvester c.g. x [mm]"))
+    fig, axes = plt.subplots(len(rows), 1 + len(WINDOWS), figsize=(15, 9),
+                             constrained_layout=True, gridspec_kw={"width_ratios": [3, 1, 1, 1, 1]})
+    t = df["time_s"].to_numpy()
+    for i, (col, label) in enumerate(rows):
+        y = df[col].to_numpy()
+        axes[i, 0].plot(t, y, lw=0.9)
+        axes[i, 0].set_ylabel(label, fontsize=8)
+        for j, (a, b) in enumerate(WINDOWS, start=1):
+            m = (t >= a) & (t <= b)
+            ax = axes[i, j]
+            if m.any():
+                ax.plot(t[m], y[m], lw=1.0, color="C1")
+            if i == 0:
+                ax.set_title(f"{a:.2f}-{b:.2f} s", fontsize=8)
+            ax.tick_params(labelsize=7)
+        for ax in axes[i]:
+            ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle("Displacements from the initial equilibrium (paper Fig. S3-S5)")
+    return fig
+
+
+def fig_ranges(res: SimulationResult) -> Figure:
+    """Fig. S6: histograms of oscillation ranges (differences of adjacent extrema, eqn. 16)."""
+    df = res.frame()
+    cols = (("rope_tension_kN", "rope tension [kN]"), ("head_x_mm", "head x [mm]"),
+            ("winch_mm", "winch [mm]"), ("tree_mm", "anchor tree [mm]"))
+    fig, axes = plt.subplots(1, 4, figsize=(14, 3.6), constrained_layout=True)
+    for ax, (col, label) in zip(axes, cols, strict=True):
+        r = oscillation_ranges(df[col].to_numpy())
+        r = r[r > 1e-9 * max(1.0, np.abs(df[col]).max())]
+        if r.size:
+            ax.hist(r, bins=30, color="C2", alpha=0.8)
+        ax.set_xlabel(f"range of {label}")
+        ax.set_ylabel("count")
+        ax.grid(alpha=0.3)
+    fig.suptitle("Oscillation ranges (paper eqn. 16, Fig. S6)")
+    return fig
+
+
+def fig_wheel_loads(res: SimulationResult) -> Figure:
+    """Wheel normal loads (lift-off where a load reaches zero)."""
+    df = res.frame()
+    fig, ax = plt.subplots(figsize=(9, 4), constrained_layout=True)
+    for k in range(1, 7):
+        ax.plot(df["time_s"], df[f"wheel{k}_load_kN"], lw=1.1,
+                label=f"wheel {k} (axle {(k + 1) // 2}, {'+z' if k % 2 else '-z'} side)")
+    ax.axhline(0, color="k", lw=0.8)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("normal load [kN]")
+    ax.set_title("Wheel normal loads (0 = lifted off)")
+    ax.grid(alpha=0.3)
+    ax.legend(ncol=3, fontsize=8)
+    return fig
+
+
+FIGURES = {
+    "fig2_operational_force.png": fig_forces,
+    "fig3_rope_tension.png": fig_rope_tension,
+    "figS3-S5_displacements.png": fig_displacements,
+    "figS6_oscillation_ranges.png": fig_ranges,
+    "wheel_loads.png": fig_wheel_loads,
+}
+
+
+def save_figures(res: SimulationResult, folder: Path, dpi: int = 110) -> list[str]:
+    """Write every figure into ``folder``; returns the file names."""
+    names = []
+    for name, make in FIGURES.items():
+        fig = make(res)
+        fig.savefig(folder / name, dpi=dpi)
+        plt.close(fig)
+        names.append(name)
+    return names
