@@ -100,7 +100,8 @@ def format_summary(report: dict[str, Any]) -> str:
         + (", pre-tension below the static need: friction at its limit" if init[
             "friction_saturated"] else "") + ")",
         f"rope margin    n_r,min  = {s['rope_margin']['achieved']:.2f} "
-        f"(required {s['rope_margin']['required']:g}) {'ok' if s['rope_margin']['ok'] else 'NOT MET'}",
+        f"(required {s['rope_margin']['required']:g}) "
+        f"{'ok' if s['rope_margin']['ok'] else 'NOT MET'}",
         f"anchor margin  n_at,min = {s['anchor_margin']['achieved']:.2f} "
         f"(required {s['anchor_margin']['required']:g}) "
         f"{'ok' if s['anchor_margin']['ok'] else 'NOT MET'}",
@@ -117,7 +118,8 @@ def _unsafe_reasons(safety: dict[str, Any]) -> str:
     c = safety["checks"]
     out = []
     if not c["rope_margin"]["ok"]:
-        out.append(f"rope margin {c['rope_margin']['achieved']:.2f} < {c['rope_margin']['required']:g}")
+        out.append(f"rope margin {c['rope_margin']['achieved']:.2f} < "
+                   f"{c['rope_margin']['required']:g}")
     if not c["anchor_margin"]["ok"]:
         out.append(f"anchor margin {c['anchor_margin']['achieved']:.2f} < "
                    f"{c['anchor_margin']['required']:g}")

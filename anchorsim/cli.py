@@ -13,10 +13,15 @@ from __future__ import annotations
 import logging
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from . import __version__
+
+if TYPE_CHECKING:
+    from model.parameters import ParameterSet
+    from trajectories import MotionPlan
 
 log = logging.getLogger("anchorsim")
 
@@ -106,7 +111,8 @@ PLAN_OPTION = click.option(
 )
 
 
-def _parameters(config: str | None, slope: float | None, pretension: float | None):  # noqa: ANN202
+def _parameters(config: str | None, slope: float | None,
+                pretension: float | None) -> ParameterSet:
     from model.parameters import load_parameters
 
     params = load_parameters(config)
@@ -139,8 +145,10 @@ def _parameters(config: str | None, slope: float | None, pretension: float | Non
               default=Path("out/simulate"), show_default=True, metavar="DIR",
               help="Output folder.")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
-def simulate(config, plan_name, slope, pretension, dt, duration, required_rope_factor,  # noqa: ANN001
-             required_anchor_factor, csv_rate, fail_unsafe, out_dir, no_plots) -> None:
+def simulate(config: str | None, plan_name: str, slope: float | None,
+             pretension: float | None, dt: float, duration: float | None,
+             required_rope_factor: float, required_anchor_factor: float, csv_rate: float,
+             fail_unsafe: bool, out_dir: Path, no_plots: bool) -> None:
     """Simulate one crane operation: rope tension, margins, displacements, wheel loads.
 
     With no options: the paper's baseline (Tab. 1 parameters, Tab. 2 motion, 0.1 ms).
@@ -169,7 +177,8 @@ def simulate(config, plan_name, slope, pretension, dt, duration, required_rope_f
               help="Time step [s] to check against RK4's stability bound.")
 @click.option("--max-hz", type=float, default=300.0, show_default=True, metavar="HZ",
               help="List modes up to this frequency [Hz].")
-def modes(config, plan_name, slope, pretension, dt, max_hz) -> None:  # noqa: ANN001
+def modes(config: str | None, plan_name: str, slope: float | None, pretension: float | None,
+          dt: float, max_hz: float) -> None:
     """Natural frequencies of the model linearised at its initial state.
 
     Each mode with its damping ratio and dominant coordinates, and the RK4 stability bound
@@ -181,7 +190,7 @@ def modes(config, plan_name, slope, pretension, dt, max_hz) -> None:  # noqa: AN
     click.echo(run_modes(params, plan_name, dt=dt, max_hz=max_hz))
 
 
-def format_phase_table(motion) -> str:
+def format_phase_table(motion: MotionPlan) -> str:
     """Resolved phases per link, with Tab. 2's printed values beside them."""
     from trajectories.reference import TAB2_PRINTED
 
@@ -191,7 +200,7 @@ def format_phase_table(motion) -> str:
     for row in motion.phase_table():
         ref = TAB2_PRINTED[row["link"]] if motion.name == "paper" else None
 
-        def cell(key: str, row=row, ref=ref) -> str:
+        def cell(key: str, row: dict = row, ref: dict | None = ref) -> str:
             mine = f"{row[key]:.3f}"
             return f"{mine} ({ref[key]:.1f})" if ref else mine
 

@@ -6,6 +6,7 @@ scaled). Run: ``.venv/bin/python benchmarks/plan_sampling.py``.
 """
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -34,7 +35,7 @@ def main() -> None:
     print(f"speed-up: {ref / best:.0f}x")
 
 
-def _timed(fn) -> float:
+def _timed(fn: Callable[[], object]) -> float:
     t0 = time.perf_counter()
     fn()
     return time.perf_counter() - t0

@@ -109,7 +109,8 @@ def rate(expr: ca.SX, q: ca.SX, qd: ca.SX, theta: ca.SX, thetad: ca.SX) -> ca.SX
     return ca.jtimes(expr, q, qd) + ca.jtimes(expr, theta, thetad)
 
 
-def one_sided_force(e: OneSidedSpring, q, qd, theta, thetad) -> ca.SX:
+def one_sided_force(e: OneSidedSpring, q: ca.SX, qd: ca.SX, theta: ca.SX,
+                    thetad: ca.SX) -> ca.SX:
     """Total force of a one-sided element (>= 0)."""
     d = e.deformation
     engaged = ca.fmin(ca.fmax(d, 0), e.width) / e.width  # d ramp / dd: 0 unloaded, 1 loaded

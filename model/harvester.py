@@ -23,6 +23,7 @@ head + log ride on their nominal paths with elastic displacements, so the operat
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 
@@ -39,6 +40,7 @@ from .elements import (
     Rotor,
     Spring,
     collect,
+    one_sided_force,
     ramp,
 )
 from .lagrange import Dynamics, MechanicalSystem, assemble
@@ -80,7 +82,7 @@ class HarvesterModel:
     statics: ca.Function
 
 
-def crane_points(theta: ca.SX, par) -> tuple[ca.SX, ca.SX, ca.SX]:
+def crane_points(theta: ca.SX, par: Callable[[str], ca.SX]) -> tuple[ca.SX, ca.SX, ca.SX]:
     """Body-frame positions of the head pivot, the manipulator c.g. and the boom pivot."""
     geom = CraneGeometry(
         base_x=par("crane_base_x_m"), base_y=par("crane_base_y_m"), base_z=0.0,
@@ -203,7 +205,7 @@ def build_model() -> HarvesterModel:
         contact = OneSidedSpring(f"tyre and soil {k + 1}", -w[1], k_radial, b_radial,
                                  width=ca.SX(1e-4))
         elements.append(contact)
-        n_k = _one_sided(contact, q, qd, theta, thetad)
+        n_k = one_sided_force(contact, q, qd, theta, thetad)
         sx, sz = z[2 * k], z[2 * k + 1]
         f_el = ca.vertcat(par("tyre_stiffness_x_N_m") * (w[0] - sx),
                           par("tyre_stiffness_z_N_m") * (w[2] - sz))
@@ -297,7 +299,7 @@ def build_model() -> HarvesterModel:
         rope,
         MassPoint("rope", m_rope, (r_drum + r_attach) / 2 + sag * n0),
     ]
-    tension = _one_sided(rope, q, qd, theta, thetad)
+    tension = one_sided_force(rope, q, qd, theta, thetad)
 
     col = collect(elements, q, qd, theta, thetad, g_vec)
     system = MechanicalSystem(
@@ -342,9 +344,3 @@ def build_model() -> HarvesterModel:
     )
     return HarvesterModel(dynamics=dynamics, outputs=outputs, output_names=tuple(signals),
                           statics=statics)
-
-
-def _one_sided(e: OneSidedSpring, q, qd, theta, thetad) -> ca.SX:
-    from .elements import one_sided_force
-
-    return one_sided_force(e, q, qd, theta, thetad)

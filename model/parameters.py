@@ -56,8 +56,7 @@ class ParameterDef:
     description: str
 
 
-def _d(key, group, unit, to_si, low, high, low_open, description) -> ParameterDef:
-    return ParameterDef(key, group, unit, to_si, low, high, low_open, description)
+_d = ParameterDef  # a short name for the table below
 
 
 INF = math.inf

@@ -42,7 +42,8 @@ def fig_rope_tension(res: SimulationResult, required_rope: float = 2.0,
     p = res.params
     fig, ax = plt.subplots(figsize=(9, 4.5), constrained_layout=True)
     ax.plot(df["time_s"], df["rope_tension_kN"], color="C0", lw=1.3, label="rope tension S_r")
-    ax.axhline(p["pretension_kN"], color="0.5", ls=":", label=f"pre-tension {p['pretension_kN']:g} kN")
+    ax.axhline(p["pretension_kN"], color="0.5", ls=":",
+               label=f"pre-tension {p['pretension_kN']:g} kN")
     ax.axhline(p["rope_breaking_force_kN"] / required_rope, color="C3", ls="--",
                label=f"rope limit T_r / [n_r={required_rope:g}]")
     cos_psi = np.cos(np.radians(df["rope_angle_at_anchor_deg"].mean()))
@@ -50,7 +51,8 @@ def fig_rope_tension(res: SimulationResult, required_rope: float = 2.0,
                label=f"anchor limit F_at / ([n_at={required_anchor:g}] cos psi)")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("rope tension [kN]")
-    ax.set_title(f"Rope tension at {p['slope_percent']:.1f} % slope ({res.params.name}; paper Fig. 3)")
+    ax.set_title(f"Rope tension at {p['slope_percent']:.1f} % slope "
+                 f"({res.params.name}; paper Fig. 3)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     return fig
