@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
+import platform
 import shutil
 import subprocess
 import tempfile
@@ -43,7 +44,19 @@ def structural_key(fn: ca.Function) -> str:
     h.update(fn.serialize().encode())
     h.update(ca.__version__.encode())
     h.update(" ".join(CFLAGS).encode())
+    # -march=native code runs only on the processor it was built for.
+    h.update(f"{platform.machine()} {_cpu_model()}".encode())
     return h.hexdigest()[:20]
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor()
 
 
 def compile_function(fn: ca.Function) -> tuple[ca.Function, bool]:

@@ -66,20 +66,30 @@ class HarvesterModel:
     Attributes
     ----------
     dynamics : Dynamics
-        ``xdot = rhs(x, u, k)``; state ``x = [q (34); q' (34); slip (12)]``, input
-        ``u = [theta; theta'; theta'']`` of the four links (rad, m).
+        ``xdot = rhs(x, u_points, k)``; state ``x = [q (34); q' (34); slip (12)]``; input
+        the nominal head-pivot and manipulator c.g. positions in the body frame with their
+        first two rates (18).
+    prescribed : casadi.Function
+        ``u_points = prescribed(u, p)`` from the link inputs ``u = [theta; theta'; theta'']``
+        of column, boom, handle and telescope (rad, m).
     outputs : casadi.Function
         ``y = outputs(x, u, p)``, the signals named in ``output_names`` (SI units).
     output_names : tuple[str, ...]
     statics : casadi.Function
         ``(f, rope_tension, normal_loads, tangential_forces, friction_limits) = statics(x, u, p)``
         for the initial equilibrium.
+    energy : casadi.Function
+        ``(T, V) = energy(x, u, p)``.
+
+    Every function but ``dynamics.rhs`` takes the link inputs ``u``.
     """
 
     dynamics: Dynamics
+    prescribed: ca.Function
     outputs: ca.Function
     output_names: tuple[str, ...]
     statics: ca.Function
+    energy: ca.Function
 
 
 def crane_points(theta: ca.SX, par: Callable[[str], ca.SX]) -> tuple[ca.SX, ca.SX, ca.SX]:
@@ -124,7 +134,13 @@ def small_rotation(roll: ca.SX, yaw: ca.SX, pitch: ca.SX) -> ca.SX:
 def build_model() -> HarvesterModel:
     """Declare every component, assemble the equations and the outputs (cached)."""
     q, qd = ca.SX.sym("q", NQ), ca.SX.sym("qd", NQ)
-    theta, thetad, thetadd = ca.SX.sym("theta", 4), ca.SX.sym("thetad", 4), ca.SX.sym("thetadd", 4)
+    # Prescribed coordinates of the dynamics: the nominal (rigid-crane) positions of the
+    # head pivot and the manipulator c.g. in the body frame, with their rates. They follow
+    # from the link coordinates by the crane kinematics (``prescribed`` below), evaluated
+    # once per stage time instead of inside every right-hand side.
+    theta, thetad, thetadd = ca.SX.sym("points", 6), ca.SX.sym("pointsd", 6), ca.SX.sym(
+        "pointsdd", 6)
+    links = ca.SX.sym("links", 12)  # [q; q'; q''] of column, boom, handle, telescope
     z = ca.SX.sym("slip", NZ)
     p = ca.SX.sym("p", NP)
     names = (*KEYS, *INTERNAL_KEYS)
@@ -232,7 +248,7 @@ def build_model() -> HarvesterModel:
 
     # --- manipulator: c.g. on the moving crane plus an elastic displacement, sprung to the
     # body-fixed point it would occupy on a rigid crane.
-    tip_b, cg_b, pivot_b = crane_points(theta, par)
+    tip_b, cg_b = theta[0:3], theta[3:6]
     r_m = cg_b + q3("manipulator_x")
     d_m = r_m - body_point(cg_b)
     elements.append(MassPoint("manipulator", par("manipulator_mass_kg"), r_m))
@@ -309,15 +325,24 @@ def build_model() -> HarvesterModel:
     dynamics = assemble(system)
     x, u = system.state, system.inputs
 
+    # --- the crane kinematics: links -> nominal points, exact rates by AD
+    lq, lqd, lqdd = links[0:4], links[4:8], links[8:12]
+    tip_l, cg_l, pivot_l = crane_points(lq, par)
+    pts = ca.vertcat(tip_l, cg_l)
+    pts_d = ca.jtimes(pts, lq, lqd)
+    pts_dd = ca.jtimes(pts_d, lq, lqd) + ca.jtimes(pts_d, lqd, lqdd)
+    u_points = ca.vertcat(pts, pts_d, pts_dd)
+    prescribed = ca.Function("prescribed", [links, p], [u_points], ["links", "p"], ["u"],
+                             {"cse": True})
+
     # --- outputs (SI): eqn. 12-16, the operational load (MODEL.md §5) and more
     tangent = -chord / length + 6 * sag / length * n0  # rope leaving the anchor, downhill
     cos_psi = ca.fabs(tangent[0]) / ca.norm_2(tangent)
-    head_b = tip_b + par("head_swing_arm_m") * g_dir
-    acc_head = ca.jtimes(ca.jtimes(head_b, theta, thetad), theta, thetad) + ca.jtimes(
-        ca.jtimes(head_b, theta, thetad), thetad, thetadd)
-    f_op = m_head * (g_vec - acc_head)
-    axis = ca.vertcat(-ca.sin(theta[0]), 0, ca.cos(theta[0]))
-    lift_moment = -ca.dot(ca.cross(head_b - pivot_b, f_op), axis)
+    # The head's nominal acceleration: the swing arm is a constant offset of the pivot.
+    f_op = m_head * (g_vec - pts_dd[0:3])
+    axis = ca.vertcat(-ca.sin(lq[0]), 0, ca.cos(lq[0]))  # boom pivot axis, horizontal
+    head_l = tip_l + par("head_swing_arm_m") * g_dir
+    lift_moment = -ca.dot(ca.cross(head_l - pivot_l, f_op), axis)
     signals = {
         "rope_tension_N": tension,
         "rope_stress_Pa": tension / area,
@@ -334,13 +359,20 @@ def build_model() -> HarvesterModel:
         "boom_lifting_moment_N_m": lift_moment,
         "rope_stretch_m": stretch,
     }
-    outputs = ca.Function("outputs", [x, u, p], [ca.vertcat(*signals.values())],
-                          ["x", "u", "p"], ["y"])
+    # Outputs, statics and energy take the link inputs, like the integrator's block.
+    def on_links(expr: ca.SX) -> ca.SX:
+        return ca.substitute(expr, u, u_points)
+
+    outputs = ca.Function("outputs", [x, links, p], [on_links(ca.vertcat(*signals.values()))],
+                          ["x", "u", "p"], ["y"], {"cse": True})
     statics = ca.Function(
-        "statics", [x, u, p],
-        [dynamics.generalized_force(x, u, p), tension, ca.vertcat(*normal_loads),
-         ca.horzcat(*tangential), ca.vertcat(*limits)],
+        "statics", [x, links, p],
+        [on_links(e) for e in (dynamics.generalized_force(x, u, p), tension,
+                               ca.vertcat(*normal_loads), ca.horzcat(*tangential),
+                               ca.vertcat(*limits))],
         ["x", "u", "p"], ["f", "tension", "normal", "tangential", "limit"],
     )
-    return HarvesterModel(dynamics=dynamics, outputs=outputs, output_names=tuple(signals),
-                          statics=statics)
+    energy = ca.Function("energy", [x, links, p], [on_links(system.T), on_links(system.V)],
+                         ["x", "u", "p"], ["T", "V"])
+    return HarvesterModel(dynamics=dynamics, prescribed=prescribed, outputs=outputs,
+                          output_names=tuple(signals), statics=statics, energy=energy)

@@ -30,6 +30,7 @@ class Integrator:
     """A compiled block of RK steps for one model, with the model's outputs per step."""
 
     block: ca.Function
+    step: ca.Function  # one step with its outputs: (x1, y1) = step(x0, U, k, h), SX
     nx: int
     nu: int
     nk: int
@@ -39,33 +40,44 @@ class Integrator:
     compiled: bool
 
 
-def build_integrator(dynamics: Dynamics, outputs: ca.Function, tableau: ButcherTableau = RK4,
-                     steps: int = BLOCK, compile: bool = True) -> Integrator:
+def build_integrator(dynamics: Dynamics, outputs: ca.Function, prescribed: ca.Function,
+                     tableau: ButcherTableau = RK4, steps: int = BLOCK,
+                     compile: bool = True) -> Integrator:
     """Compile (or load from the cache) a block of ``steps`` RK steps.
 
-    The block is ``(X, Y) = block(x0, U, k, h)``: the states after each step and the
-    outputs ``outputs(x, u, p)`` there (``p`` = the leading entries of ``k``; ``u`` the
-    inputs at the step's end), so results need no second pass.
+    The block is ``(X, Y) = block(x0, U, k, h)``: ``U`` holds the raw inputs at every
+    stage time, mapped once per stage time by ``prescribed(u, p)`` to what the
+    right-hand side takes; ``X`` the states after each step and ``Y`` the outputs
+    ``outputs(x, u, p)`` there (``p`` = the leading entries of ``k``; ``u`` the raw inputs
+    at the step's end), so results need no second pass.
     """
     rhs = dynamics.rhs
     step = rk_step(rhs, tableau)
-    nx, nu, nk = (rhs.sparsity_in(i).numel() for i in range(3))
+    nx, nk = rhs.sparsity_in(0).numel(), rhs.sparsity_in(2).numel()
+    nu = prescribed.sparsity_in(0).numel()
     npar = outputs.sparsity_in(2).numel()
     ny = outputs.sparsity_out(0).numel()
     ns = len(tableau.nodes)
+    # One step with its input mapping and outputs as a single SX function, so that the
+    # compiler sees straight-line code per step (the time loop itself is not unrolled).
+    xs, Us, ks, hs = (ca.SX.sym("x", nx), ca.SX.sym("U", nu, ns), ca.SX.sym("k", nk),
+                      ca.SX.sym("h"))
+    Up = ca.horzcat(*(prescribed(Us[:, j], ks[:npar]) for j in range(ns)))
+    x1 = step(xs, Up, ks, hs)
+    y1 = outputs(x1, Us[:, ns - 1], ks[:npar])  # the last node is the step's end (c = 1)
+    full = ca.Function("step_out", [xs, Us, ks, hs], [x1, y1], {"cse": True})
     x0 = ca.MX.sym("x0", nx)
     U = ca.MX.sym("U", nu, ns * steps)
     k = ca.MX.sym("k", nk)
     h = ca.MX.sym("h")
-    X = step.mapaccum("steps", steps)(x0, U, ca.repmat(k, 1, steps), ca.repmat(h, 1, steps))
-    u_end = U[:, ns - 1 :: ns]  # the last node is the step's end (c = 1)
-    Y = outputs.map(steps)(X, u_end, ca.repmat(k[:npar], 1, steps))
+    X, Y = full.mapaccum("steps", steps)(x0, U, ca.repmat(k, 1, steps),
+                                         ca.repmat(h, 1, steps))
     block = ca.Function(f"rk_block{steps}", [x0, U, k, h], [X, Y], ["x0", "U", "k", "h"],
                         ["X", "Y"])
     compiled = False
     if compile:
         block, compiled = compile_function(block)
-    return Integrator(block, nx, nu, nk, ny, steps, tableau.nodes, compiled)
+    return Integrator(block, full, nx, nu, nk, ny, steps, tableau.nodes, compiled)
 
 
 def integrate(integ: Integrator, x0: np.ndarray, inputs: Callable[[np.ndarray], np.ndarray],
@@ -97,11 +109,17 @@ def integrate(integ: Integrator, x0: np.ndarray, inputs: Callable[[np.ndarray], 
     buf.set_arg(3, memoryview(hin))
     buf.set_res(0, memoryview(res))
     buf.set_res(1, memoryview(yres))
+    # All stage-time inputs in one vectorised call (padded to whole blocks), laid out as
+    # the block wants them: per step, its stages' input columns (column-major).
+    n_blocks = -(-n_steps // B)
+    t_stage = (np.arange(n_blocks * B)[:, None] + nodes[None, :]) * h
+    U_all = inputs(t_stage.ravel())  # (steps * nodes, nu)
+    per_block = B * len(nodes)
     done = 0
     while done < n_steps:
         n = min(B, n_steps - done)
-        t_stage = (done + np.arange(B)[:, None] + nodes[None, :]) * h  # padded to B steps
-        u = np.ascontiguousarray(inputs(t_stage.ravel()).T.ravel(order="F"))
+        first = done * len(nodes)
+        u = np.ascontiguousarray(U_all[first : first + per_block]).ravel()
         buf.set_arg(0, memoryview(xin))
         buf.set_arg(1, memoryview(u))
         run()

@@ -73,7 +73,9 @@ def modal_analysis(model: HarvesterModel, x0: np.ndarray, u0: np.ndarray, k: np.
     relaxation time): zero in the linearisation at rest, it bounds the step once a wheel
     slides, so it enters the step bound.
     """
-    A = np.asarray(_jacobian_function(model)(x0, u0, k))
+    npar = model.prescribed.sparsity_in(1).numel()
+    u_points = np.asarray(model.prescribed(u0, k[:npar])).ravel()
+    A = np.asarray(_jacobian_function(model)(x0, u_points, k))
     lam, vec = np.linalg.eig(A)
     modes = []
     for i in np.argsort(np.abs(lam)):

@@ -32,7 +32,8 @@ class UnstableStepError(ValueError):
 def compiled_integrator(compile: bool = True) -> tuple[HarvesterModel, Integrator]:
     """The model and its compiled RK4 block (built once per process)."""
     model = build_model()
-    return model, build_integrator(model.dynamics, model.outputs, compile=compile)
+    return model, build_integrator(model.dynamics, model.outputs, model.prescribed,
+                                   compile=compile)
 
 
 def plan_inputs(plan: MotionPlan) -> Callable[[np.ndarray], np.ndarray]:

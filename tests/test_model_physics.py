@@ -84,7 +84,7 @@ def test_energy_is_conserved_without_damping_and_friction():
     x0[NQ + INDEX["head_swing"]] = 0.05
     x0[NQ + INDEX["wheel1_x"]] = 0.05  # and the stiff axle-guidance mode
     k = model.dynamics.constants(init.p)
-    energy = model.dynamics.energy
+    energy = model.energy
 
     def drift(h):
         X, _ = integrate(integ, x0, IDLE, k, h, round(1.0 / h))

@@ -1,0 +1,219 @@
+"""Benchmark: the paper's baseline (8.5 s of operation at a 0.1 ms step).
+
+Prints, measured in this one run on this machine:
+
+* build + compile time of the RK4 block into a fresh cache, and the load time when cached;
+* the time from a new process's start to its first simulated block (cached library);
+* run time of the baseline and the real-time factor (8.5 s / run time);
+* ratios against (a) a plain C loop over the same generated RK4 step (the floor),
+  (b) a Python loop calling the compiled step through zero-copy buffers, and
+  (c) SciPy's solve_ivp (RK45) on the same compiled right-hand side at equal accuracy.
+
+(b) and (c) run over a shorter horizon and are scaled; that is said where it is printed.
+Run: ``.venv/bin/python benchmarks/simulate.py``.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+DT, T_END = 1e-4, 8.5
+N = round(T_END / DT)
+
+
+def timed(fn, repeat: int = 1) -> float:  # noqa: ANN001
+    best = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best.append(time.perf_counter() - t0)
+    return statistics.median(best)
+
+
+def main() -> None:
+    os.environ["ANCHORSIM_CACHE"] = tempfile.mkdtemp(prefix="anchorsim-bench-")
+    from model import simulation
+    from model.compiled import compile_function
+    from model.integrate import integrate
+    from model.parameters import load_parameters
+    from model.rk import rk_step
+    from model.statics import initial_state
+    from trajectories import load_plan
+
+    t0 = time.perf_counter()
+    model, integ = simulation.compiled_integrator()
+    compile_s = time.perf_counter() - t0
+    simulation.compiled_integrator.cache_clear()
+    t0 = time.perf_counter()
+    simulation.compiled_integrator()
+    cached_s = time.perf_counter() - t0
+
+    first_block = _first_block_in_new_process()
+
+    plan = load_plan("paper")
+    inputs = simulation.plan_inputs(plan)
+    u0 = inputs(np.array([0.0]))[0]
+    params = load_parameters("paper")
+    init = initial_state(model, params, u0)
+    k = model.dynamics.constants(init.p)
+    run_s = timed(lambda: integrate(integ, init.x0, inputs, k, DT, N), repeat=5)
+    X, _ = integrate(integ, init.x0, inputs, k, DT, N)
+
+    # (a) plain C loops over the same generated step: the RK4 step alone, and the step with
+    # the crane kinematics at its stage times and the outputs, i.e. the work of ours.
+    npar = model.prescribed.sparsity_in(1).numel()
+    up = np.asarray(model.prescribed(u0, k[:npar])).ravel()
+    floor_bare = _c_loop(rk_step(model.dynamics.rhs), init.x0, np.tile(up, 3), k)
+    floor_s = _c_loop(integ.step, init.x0, np.tile(u0, 3), k)
+
+    # (b) Python loop over the compiled step (buffers, no conversions), 5,000 steps scaled.
+    cstep, _ = compile_function(integ.step)
+    buf, run = cstep.buffer()
+    x = np.ascontiguousarray(init.x0.copy())
+    out = np.empty_like(x)
+    kk = np.ascontiguousarray(k)
+    hh = np.array([DT])
+    nodes = np.array([0.0, 0.5, 1.0])
+    m = 5000
+    U_all = inputs((np.arange(m)[:, None] + nodes[None, :]).ravel() * DT)
+
+    def py_loop() -> None:
+        xx = x.copy()
+        buf.set_arg(2, memoryview(kk))
+        buf.set_arg(3, memoryview(hh))
+        buf.set_res(0, memoryview(out))
+        for i in range(m):
+            u = np.ascontiguousarray(U_all[3 * i : 3 * i + 3].T.ravel(order="F"))
+            buf.set_arg(0, memoryview(xx))
+            buf.set_arg(1, memoryview(u))
+            run()
+            xx[:] = out
+
+    py_s = timed(py_loop, repeat=3) * N / m
+
+    # (c) solve_ivp RK45 at the accuracy of RK4 at 0.1 ms, on 0.5 s, scaled to 8.5 s.
+    ivp_s, ivp_note = _solve_ivp(model, init, k, inputs, X)
+
+    print(f"baseline: {T_END} s of operation at dt = {DT * 1e3:g} ms ({N} RK4 steps), "
+          f"parameter set 'paper', plan 'paper'")
+    print(f"build + compile (fresh cache): {compile_s:.2f} s; load when cached: {cached_s:.2f} s")
+    print(f"new process to its first simulated block (cached): {first_block:.2f} s (target < 1 s)")
+    print(f"run: {run_s:.3f} s (median of 5) -> real-time factor {T_END / run_s:.1f}x "
+          f"(target >= 60x, i.e. <= 0.14 s)")
+    print(f"(a) plain C loop over the same step with kinematics and outputs: {floor_s:.3f} s "
+          f"-> ours / floor = {run_s / floor_s:.2f} (target <= 1.5); the bare RK4 step "
+          f"alone: {floor_bare:.3f} s ({run_s / floor_bare:.2f})")
+    print(f"(b) Python loop over the compiled step: {py_s:.2f} s (5,000 steps scaled) -> "
+          f"{py_s / run_s:.1f}x slower than ours")
+    print(f"(c) solve_ivp RK45 at equal accuracy: {ivp_s:.1f} s ({ivp_note}) -> "
+          f"{ivp_s / run_s:.0f}x slower than ours (target >= 100x)")
+
+
+def _c_loop(step: ca.Function, x0: np.ndarray, U: np.ndarray, k: np.ndarray) -> float:
+    """Median time of a C program looping N steps of ``step`` (fixed inputs ``U``)."""
+    n_out = step.n_out()
+    with tempfile.TemporaryDirectory() as tmp:
+        gen = ca.CodeGenerator("step.c", {"with_header": True})
+        gen.add(step)
+        gen.generate(tmp + os.sep)
+        arr = lambda name, v: f"static casadi_real {name}[{len(v)}] = {{{', '.join(map(repr, map(float, v)))}}};"  # noqa: E731,E501
+        main_c = f"""
+#include <stdio.h>
+#include <time.h>
+#include "step.h"
+{arr('x', x0)}
+{arr('U', U)}
+{arr('k', k)}
+static casadi_real h = {DT!r}, out[{len(x0)}], y[1000];
+int main(void) {{
+  const casadi_real* arg[4] = {{x, U, k, &h}};
+  casadi_real* res[2] = {{out, {"y" if n_out > 1 else "0"}}};
+  casadi_int iw[1000]; casadi_real w[100000];
+  struct timespec a, b; clock_gettime(CLOCK_MONOTONIC, &a);
+  for (int n = 0; n < {N}; ++n) {{
+    {step.name()}(arg, res, iw, w, 0);
+    for (int i = 0; i < {len(x0)}; ++i) x[i] = out[i];
+  }}
+  clock_gettime(CLOCK_MONOTONIC, &b);
+  printf("%.6f %.17g\\n", (b.tv_sec - a.tv_sec) + 1e-9 * (b.tv_nsec - a.tv_nsec), x[0]);
+  return 0;
+}}
+"""
+        (Path(tmp) / "main.c").write_text(main_c)
+        exe = Path(tmp) / "loop"
+        subprocess.run(["gcc", "-O3", "-march=native", str(Path(tmp) / "step.c"),
+                        str(Path(tmp) / "main.c"), "-o", str(exe), "-lm"], check=True)
+        times = [float(subprocess.run([str(exe)], capture_output=True, text=True,
+                                      check=True).stdout.split()[0]) for _ in range(5)]
+    return statistics.median(times)
+
+
+def _first_block_in_new_process() -> float:
+    code = (
+        "import time, sys; t0 = time.perf_counter()\n"
+        "from model.simulation import simulate\n"
+        "class Stop(Exception): pass\n"
+        "def p(done, total):\n"
+        "    print(time.perf_counter() - t0 + float(sys.argv[1])); raise Stop\n"
+        "try:\n    simulate(progress=p)\nexcept Stop:\n    pass\n"
+    )
+    t_start = time.perf_counter()
+    r = subprocess.run([sys.executable, "-c", code, "0"], capture_output=True, text=True,
+                       env=os.environ, check=True)
+    wall = time.perf_counter() - t_start
+    inside = float(r.stdout.strip().splitlines()[-1])
+    return max(wall - (wall - inside), inside)  # process start -> first block
+
+
+def _solve_ivp(model, init, k, inputs, X_ref):  # noqa: ANN001, ANN202
+    from scipy.integrate import solve_ivp
+
+    rhs = model.dynamics.rhs
+    npar = model.prescribed.sparsity_in(1).numel()
+    p = k[:npar]
+    buf, run = rhs.buffer()
+    out = np.empty(rhs.sparsity_out(0).numel())
+    kk = np.ascontiguousarray(k)
+    buf.set_arg(2, memoryview(kk))
+    buf.set_res(0, memoryview(out))
+    presc = model.prescribed
+
+    def f(t: float, x: np.ndarray) -> np.ndarray:
+        u = np.ascontiguousarray(np.asarray(presc(inputs(np.array([t]))[0], p)).ravel())
+        xx = np.ascontiguousarray(x)
+        buf.set_arg(0, memoryview(xx))
+        buf.set_arg(1, memoryview(u))
+        run()
+        return out.copy()
+
+    t_end = 0.5
+    n = round(t_end / DT)
+    # Equal accuracy as in CASADI_NOTES.md: RK45 may not step further than our fixed step
+    # (max_step = dt), with tight tolerances; both errors against RK4 at dt / 4.
+    from model.integrate import integrate
+    from model.simulation import compiled_integrator
+
+    _, integ = compiled_integrator()
+    ref, _ = integrate(integ, init.x0, inputs, k, DT / 4, 4 * n)
+    err_ours = np.linalg.norm(X_ref[n, :34] - ref[-1, :34])
+    t0 = time.perf_counter()
+    sol = solve_ivp(f, (0.0, t_end), init.x0, method="RK45", rtol=1e-8, atol=1e-11,
+                    max_step=DT)
+    el = time.perf_counter() - t0
+    err = np.linalg.norm(sol.y[:34, -1] - ref[-1, :34])
+    note = (f"max_step = dt, {sol.t.size} steps, error {err:.2g} m vs ours {err_ours:.2g} m "
+            f"over 0.5 s, scaled to {T_END} s")
+    return el * T_END / t_end, note
+
+
+if __name__ == "__main__":
+    main()
