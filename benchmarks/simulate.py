@@ -30,7 +30,7 @@ DT, T_END = 1e-4, 8.5
 N = round(T_END / DT)
 
 
-def timed(fn, repeat: int = 1) -> float:  # noqa: ANN001
+def timed(fn, repeat: int = 1) -> float:
     best = []
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -174,7 +174,7 @@ def _first_block_in_new_process() -> float:
     return max(wall - (wall - inside), inside)  # process start -> first block
 
 
-def _solve_ivp(model, init, k, inputs, X_ref):  # noqa: ANN001, ANN202
+def _solve_ivp(model, init, k, inputs, X_ref):
     from scipy.integrate import solve_ivp
 
     rhs = model.dynamics.rhs
