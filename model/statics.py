@@ -150,17 +150,31 @@ def _settled_guess(params: ParameterSet) -> np.ndarray:
 
 
 def _newton(g: ca.Function, guess: np.ndarray, what: str) -> np.ndarray:
+    """Newton's method with a backtracking line search on the residual norm."""
     n = g.sparsity_in(0).numel()
     w = ca.SX.sym("w", n)
     res = g(w)
     solver = ca.Function("newton_step", [w], [res, ca.jacobian(res, w)])
+    residual = ca.Function("residual", [w], [res])
     x = np.array(guess, dtype=float)
-    for _ in range(60):
+    r = np.full(n, np.inf)
+    for _ in range(100):
         r, jac = (np.asarray(v) for v in solver(x))
         r = r.ravel()
-        dx = np.linalg.solve(jac, -r)
-        x = x + dx
-        if np.max(np.abs(dx)) < 1e-13 * max(1.0, np.max(np.abs(x))) and np.max(np.abs(r)) < 1e-3:
+        try:
+            dx = np.linalg.solve(jac, -r)
+        except np.linalg.LinAlgError:
+            dx = np.linalg.lstsq(jac, -r, rcond=None)[0]
+        norm0, t = np.linalg.norm(r), 1.0
+        while t > 1e-6:
+            r_try = np.asarray(residual(x + t * dx)).ravel()
+            if np.all(np.isfinite(r_try)) and np.linalg.norm(r_try) < max(norm0, 1e-9) * (
+                    1 - 1e-4 * t) or norm0 < 1e-6:
+                break
+            t /= 2
+        x = x + t * dx
+        if np.max(np.abs(t * dx)) < 1e-13 * max(1.0, np.max(np.abs(x))) and np.max(
+                np.abs(r)) < 1e-3:
             return x
     raise EquilibriumError(f"{what}: Newton's method did not converge (residual "
                            f"{np.max(np.abs(r)):.3g} N)")

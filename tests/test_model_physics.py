@@ -240,3 +240,15 @@ def test_halving_the_step_does_not_change_the_baseline():
     b = simulate("paper-fit", "paper", dt=5e-5).summary()
     for key in ("max", "mean", "min"):
         assert b["rope_tension_kN"][key] == pytest.approx(a["rope_tension_kN"][key], rel=1e-4)
+
+
+def test_paper_fit_friction_is_the_fit_to_fig4():
+    from model.fit_friction import misfit
+    from model.parameter_sets.paper_fit import FITTED_WHEEL_FRICTION
+    from model.parameters import builtin
+
+    paper = builtin("paper")
+    best = misfit(paper, FITTED_WHEEL_FRICTION)[0]
+    assert best < misfit(paper, FITTED_WHEEL_FRICTION - 0.01)[0]
+    assert best < misfit(paper, FITTED_WHEEL_FRICTION + 0.01)[0]
+    assert load_parameters("paper-fit")["wheel_friction"] == FITTED_WHEEL_FRICTION

@@ -8,7 +8,7 @@ by least squares on the static rope tension of this model against those two poin
 
 from . import paper
 
-FITTED_WHEEL_FRICTION = 0.5
+FITTED_WHEEL_FRICTION = 0.513  # printed by `python -m model.fit_friction`
 
 
 def values() -> tuple[dict[str, float], dict[str, str]]:

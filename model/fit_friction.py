@@ -1,0 +1,92 @@
+"""Fit the wheel friction of ``paper-fit`` to the paper's Fig. 4 (MODEL.md §9).
+
+Fig. 4 puts the knee (the slope above which the rope, not the wheels, holds the machine)
+at about 55 % and the mean rope tension at 100 % slope at 65 kN. Statics of this model
+give both as functions of the wheel friction mu: the knee is the slope at which the
+rope tension needed with every wheel at its friction limit equals the pre-tension, and
+at 100 % the mean dynamic tension is close to that static need. The fit minimises the
+sum of the squared relative misfits of the two.
+
+Run: ``python -m model.fit_friction`` (prints the table and the fitted value).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .harvester import build_model
+from .parameters import ParameterSet, builtin
+from .reference import FIG4
+from .statics import initial_state
+
+START_POSE = np.array([0.0, math.radians(10), math.radians(60), 0.0] + [0.0] * 8)
+
+
+def static_need(params: ParameterSet, slope_percent: float, mu: float) -> float:
+    """Rope tension [N] when every wheel is at its friction limit (the static need)."""
+    # A pre-tension well below the need, so that every wheel is at its limit.
+    p = params.replace(slope_percent=slope_percent, wheel_friction=mu, pretension_kN=1.0)
+    init = initial_state(build_model(), p, START_POSE)
+    return init.rope_tension if init.friction_saturated else 0.0
+
+
+def knee(params: ParameterSet, mu: float) -> float:
+    """Slope [%] at which the static need equals the pre-tension (bisection)."""
+    target = params.si("pretension_kN")
+    lo, hi = 20.0, 100.0
+    if static_need(params, hi, mu) < target:
+        return math.inf
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        if static_need(params, mid, mu) < target:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def misfit(params: ParameterSet, mu: float) -> tuple[float, float, float]:
+    """(objective, knee [%], static need at 100 % [kN]) for friction ``mu``."""
+    k = knee(params, mu)
+    s100 = static_need(params, 100.0, mu) / 1e3
+    obj = ((k - FIG4["knee_percent"]) / FIG4["knee_percent"]) ** 2 + (
+        (s100 - FIG4["mean_kN"][1]) / FIG4["mean_kN"][1]) ** 2
+    return obj, k, s100
+
+
+def fit(params: ParameterSet | None = None, lo: float = 0.40, hi: float = 0.65,
+        tol: float = 1e-4) -> float:
+    """Golden-section search for the friction minimising ``misfit``."""
+    params = params or builtin("paper")
+    g = (math.sqrt(5) - 1) / 2
+    a, b = lo, hi
+    c, d = b - g * (b - a), a + g * (b - a)
+    fc, fd = misfit(params, c)[0], misfit(params, d)[0]
+    while b - a > tol:
+        if fc < fd:
+            b, d, fd = d, c, fc
+            c = b - g * (b - a)
+            fc = misfit(params, c)[0]
+        else:
+            a, c, fc = c, d, fd
+            d = a + g * (b - a)
+            fd = misfit(params, d)[0]
+    return 0.5 * (a + b)
+
+
+def main() -> None:
+    params = builtin("paper")
+    print("wheel friction -> knee [%] and static rope tension at 100 % slope [kN]")
+    print(f"paper Fig. 4: knee {FIG4['knee_percent']:g} %, mean {FIG4['mean_kN'][1]:g} kN at 100 %")
+    for mu in (0.40, 0.45, 0.50, 0.55, 0.60):
+        _, k, s = misfit(params, mu)
+        print(f"  mu = {mu:.2f}: knee {k:5.1f} %, {s:5.1f} kN")
+    mu = fit(params)
+    _, k, s = misfit(params, mu)
+    print(f"fitted: mu = {mu:.3f} (knee {k:.1f} %, {s:.1f} kN at 100 %)")
+
+
+if __name__ == "__main__":
+    main()
