@@ -81,3 +81,15 @@ def test_modes_lists_frequencies_and_the_step_bound(capsys):
     assert main(["modes", "--config", "paper-fit"]) == EXIT_OK
     out = capsys.readouterr().out
     assert "winch" in out and "RK4 stability bound" in out and "stable" in out
+
+
+def test_parameter_documentation_is_current():
+    import importlib.util
+    from pathlib import Path
+
+    root = Path(__file__).parent.parent
+    spec = importlib.util.spec_from_file_location("gen", root / "docs" / "generate_parameters.py")
+    gen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gen)
+    assert (root / "docs" / "parameters.md").read_text() == gen.render(), (
+        "docs/parameters.md is stale: run docs/generate_parameters.py")
