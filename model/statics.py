@@ -166,10 +166,9 @@ def _newton(g: ca.Function, guess: np.ndarray, what: str) -> np.ndarray:
         except np.linalg.LinAlgError:
             dx = np.linalg.lstsq(jac, -r, rcond=None)[0]
         norm0, t = np.linalg.norm(r), 1.0
-        while t > 1e-6:
+        while t > 1e-6 and norm0 >= 1e-6:
             r_try = np.asarray(residual(x + t * dx)).ravel()
-            if np.all(np.isfinite(r_try)) and np.linalg.norm(r_try) < max(norm0, 1e-9) * (
-                    1 - 1e-4 * t) or norm0 < 1e-6:
+            if np.all(np.isfinite(r_try)) and np.linalg.norm(r_try) < norm0 * (1 - 1e-4 * t):
                 break
             t /= 2
         x = x + t * dx
