@@ -252,3 +252,23 @@ def test_paper_fit_friction_is_the_fit_to_fig4():
     assert best < misfit(paper, FITTED_WHEEL_FRICTION - 0.01)[0]
     assert best < misfit(paper, FITTED_WHEEL_FRICTION + 0.01)[0]
     assert load_parameters("paper-fit")["wheel_friction"] == FITTED_WHEEL_FRICTION
+
+
+def test_virtual_machine_fallback_gives_the_compiled_numbers():
+    a = simulate("paper-fit", "paper", duration=0.3)
+    b = simulate("paper-fit", "paper", duration=0.3, compile=False)
+    assert a.compiled and not b.compiled
+    # Same equations; only rounding differs (the native code uses fused multiply-adds).
+    np.testing.assert_allclose(b.states, a.states, rtol=1e-8, atol=1e-12)
+
+
+def test_a_diverging_run_stops_and_names_the_time():
+    from model.integrate import DivergenceError
+
+    model, integ = model_and_integrator()
+    params = load_parameters("paper-fit")
+    init = initial_state(model, params, U0)
+    x0 = init.x0.copy()
+    x0[NQ + INDEX["head_y"]] = 50.0  # a violent kick: states leave the physical bound
+    with pytest.raises(DivergenceError, match=r"at t = \d+\.\d+ s"):
+        integrate(integ, x0, IDLE, model.dynamics.constants(init.p), 1e-4, 5000, bound=1.0)
