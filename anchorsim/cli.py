@@ -57,7 +57,11 @@ def cli(ctx: click.Context, verbose: int, quiet: bool, debug: bool) -> None:
     """Rope tension, safety margins and crane motion of a harvester on a steep slope held
     by a winch rope tied to an anchor tree."""
     level = logging.WARNING if quiet else (logging.INFO, logging.DEBUG)[min(verbose, 1)]
-    logging.basicConfig(level=level, format="%(levelname)s: %(message)s", stream=sys.stderr)
+    # Our own loggers at the chosen level; libraries (Dask's are chatty) at warnings.
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s: %(message)s",
+                        stream=sys.stderr)
+    for name in ("anchorsim", "model", "trajectories", "optimize"):
+        logging.getLogger(name).setLevel(level)
     ctx.obj = {"debug": debug}
 
 
@@ -188,6 +192,68 @@ def modes(config: str | None, plan_name: str, slope: float | None, pretension: f
 
     params = _parameters(config, slope, pretension)
     click.echo(run_modes(params, plan_name, dt=dt, max_hz=max_hz))
+
+
+@cli.command(context_settings={"ignore_unknown_options": False})
+@click.argument("axes", nargs=-1, required=True, metavar="PARAM START:STOP:STEP [...]")
+@CONFIG_OPTION
+@PLAN_OPTION
+@click.option("--dt", type=float, default=1e-4, show_default=True, metavar="SECONDS",
+              help="Fixed RK4 time step [s].")
+@click.option("--duration", type=float, default=None, metavar="SECONDS",
+              help="Simulated time per point [s] (default: the plan's).")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("out/sweep"), show_default=True, metavar="DIR",
+              help="Folder for sweep.csv (streamed, resumable), sweep.json and sweep.png.")
+@click.option("--workers", type=click.IntRange(min=1), default=None, metavar="N",
+              help="Local Dask worker processes (default: one per core; 1 = serial).")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Use an existing Dask scheduler (e.g. tcp://host:8786) instead.")
+@click.option("--no-plots", is_flag=True, help="Skip sweep.png.")
+def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
+          duration: float | None, out_dir: Path, workers: int | None, scheduler: str | None,
+          no_plots: bool) -> None:
+    """Simulate a cartesian product of parameter values, in parallel on Dask.
+
+    Each PARAM is a parameter name of the TOML file (slope_percent, pretension_kN,
+    rope_length_m, harvester_mass_kg, wheel_friction, log_length_m, anchor_capacity_kN,
+    ...; see docs/parameters.md) followed by START:STOP:STEP in its unit (STOP included).
+    Rows stream to DIR/sweep.csv; running the same sweep again into DIR resumes it. With
+    slope_percent swept, the knee (the slope above which the rope, not the wheels, holds
+    the machine) is printed and written to DIR/knee.json.
+    """
+    from tqdm import tqdm
+
+    from model.parameters import ParameterError
+    from trajectories import load_plan
+
+    from .sweep import parse_axis, run_sweep
+
+    if workers is not None and scheduler is not None:
+        raise click.UsageError("give either --workers or --scheduler, not both")
+    if len(axes) % 2:
+        raise ParameterError(
+            f"sweep: expected pairs PARAM START:STOP:STEP, got {' '.join(axes)}")
+    parsed = [parse_axis(axes[i], axes[i + 1]) for i in range(0, len(axes), 2)]
+    params = _parameters(config, None, None)
+    motion = load_plan(plan_name)
+    with tqdm(total=1, unit="point", desc="sweep", disable=None) as bar:
+
+        def progress(done: int, total: int) -> None:
+            bar.total, bar.n = total, done
+            bar.refresh()
+
+        res = run_sweep(parsed, params, motion, out_dir=out_dir, dt=dt, duration=duration,
+                        workers=workers, scheduler=scheduler, progress=progress,
+                        plots=not no_plots)
+    bad = (res.table["status"] != "ok").sum()
+    click.echo(res.table.drop(columns=["elapsed_s"]).to_string(
+        index=False, float_format=lambda v: f"{v:.3g}"))
+    for k in res.knees:
+        others = ", ".join(f"{n} = {v:g}" for n, v in k.items() if n != "knee_slope_percent")
+        click.echo(f"knee: the rope holds the machine above {k['knee_slope_percent']:.1f} % "
+                   f"slope{' (' + others + ')' if others else ''}")
+    click.echo(f"wrote {out_dir}/sweep.csv ({len(res.table)} points, {bad} failed)")
 
 
 def format_phase_table(motion: MotionPlan) -> str:

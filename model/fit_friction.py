@@ -19,38 +19,20 @@ import numpy as np
 from .harvester import build_model
 from .parameters import ParameterSet, builtin
 from .reference import FIG4
-from .statics import initial_state
+from .statics import knee_slope, static_need
 
 START_POSE = np.array([0.0, math.radians(10), math.radians(60), 0.0] + [0.0] * 8)
 
 
-def static_need(params: ParameterSet, slope_percent: float, mu: float) -> float:
-    """Rope tension [N] when every wheel is at its friction limit (the static need)."""
-    # A pre-tension well below the need, so that every wheel is at its limit.
-    p = params.replace(slope_percent=slope_percent, wheel_friction=mu, pretension_kN=1.0)
-    init = initial_state(build_model(), p, START_POSE)
-    return init.rope_tension if init.friction_saturated else 0.0
-
-
-def knee(params: ParameterSet, mu: float) -> float:
-    """Slope [%] at which the static need equals the pre-tension (bisection)."""
-    target = params.si("pretension_kN")
-    lo, hi = 20.0, 100.0
-    if static_need(params, hi, mu) < target:
-        return math.inf
-    for _ in range(30):
-        mid = 0.5 * (lo + hi)
-        if static_need(params, mid, mu) < target:
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi)
+def _static_need(params: ParameterSet, slope_percent: float, mu: float) -> float:
+    return static_need(build_model(), params.replace(wheel_friction=mu), START_POSE,
+                       slope_percent)
 
 
 def misfit(params: ParameterSet, mu: float) -> tuple[float, float, float]:
     """(objective, knee [%], static need at 100 % [kN]) for friction ``mu``."""
-    k = knee(params, mu)
-    s100 = static_need(params, 100.0, mu) / 1e3
+    k = knee_slope(build_model(), params.replace(wheel_friction=mu), START_POSE)
+    s100 = _static_need(params, 100.0, mu) / 1e3
     obj = ((k - FIG4["knee_percent"]) / FIG4["knee_percent"]) ** 2 + (
         (s100 - FIG4["mean_kN"][1]) / FIG4["mean_kN"][1]) ** 2
     return obj, k, s100

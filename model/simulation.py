@@ -125,21 +125,41 @@ class SimulationResult:
         self._frame["df"] = df
         return df
 
+    def key_figures(self) -> dict[str, float]:
+        """The figures a sweep records, straight from the arrays (no table built)."""
+        t = self.rope_tension * 1e-3
+        ranges = oscillation_ranges(t)
+        loads = self.outputs[:, [self.output_names.index(f"wheel{k}_load_N") for k in range(1, 7)]]
+        lift = self.output("boom_lifting_moment_N_m") * 1e-3
+        return {
+            "rope_tension_min_kN": float(t.min()),
+            "rope_tension_max_kN": float(t.max()),
+            "rope_tension_mean_kN": float(t.mean()),
+            "rope_tension_range_kN": float(ranges.max(initial=0.0)),
+            "rope_safety_factor_min": float(self.output("rope_safety_factor").min()),
+            "anchor_safety_factor_min": float(self.output("anchor_safety_factor").min()),
+            "harvester_slide_mm": float(self.displacement("body_x")[-1] * 1e3),
+            "min_wheel_load_kN": float(loads.min() * 1e-3),
+            "boom_lifting_moment_max_kNm": float(lift.max()),
+            "initial_rope_tension_kN": self.initial.rope_tension * 1e-3,
+            "initial_friction_saturated": bool(self.initial.friction_saturated),
+        }
+
     def summary(self) -> dict[str, Any]:
         """Key figures (eqn. 12-18), Tab. 3 beside the paper and the initial state."""
         df = self.frame()
+        kf = self.key_figures()
         t = df["rope_tension_kN"]
         ranges = oscillation_ranges(t.to_numpy())
-        loads = df[[f"wheel{k}_load_kN" for k in range(1, 7)]].to_numpy()
         out: dict[str, Any] = {
             "rope_tension_kN": _mmm(t),
-            "rope_tension_range_kN": {"max": float(ranges.max(initial=0.0)),
+            "rope_tension_range_kN": {"max": kf["rope_tension_range_kN"],
                                       "mean": float(ranges.mean()) if ranges.size else 0.0},
             "rope_stress_MPa": _mm(df["rope_stress_MPa"]),
             "rope_safety_factor": _mm(df["rope_safety_factor"]),
             "anchor_safety_factor": _mm(df["anchor_safety_factor"]),
-            "harvester_slide_mm": float(df["body_x_mm"].iloc[-1] - df["body_x_mm"].iloc[0]),
-            "min_wheel_load_kN": float(loads.min()),
+            "harvester_slide_mm": kf["harvester_slide_mm"],
+            "min_wheel_load_kN": kf["min_wheel_load_kN"],
             "operational_force_kN": _mmm(df["operational_force_kN"]),
             "boom_lifting_moment_kNm": _mmm(df["boom_lifting_moment_kNm"]),
             "initial_state": {

@@ -179,4 +179,39 @@ def _newton(g: ca.Function, guess: np.ndarray, what: str) -> np.ndarray:
                            f"{np.max(np.abs(r)):.3g} N)")
 
 
-__all__ = ["KEYS", "EquilibriumError", "InitialState", "initial_state"]
+def static_need(model: HarvesterModel, params: ParameterSet, u0: np.ndarray,
+                slope_percent: float | None = None) -> float:
+    """Rope tension [N] the parked machine needs with every wheel at its friction limit.
+
+    Zero where friction alone holds the machine (step 1 of ``initial_state`` suffices
+    even with a nearly slack rope).
+    """
+    changes = {"pretension_kN": 1.0}  # well below the need: every wheel ends at its limit
+    if slope_percent is not None:
+        changes["slope_percent"] = slope_percent
+    init = initial_state(model, params.replace(**changes), u0)
+    return init.rope_tension if init.friction_saturated else 0.0
+
+
+def knee_slope(model: HarvesterModel, params: ParameterSet, u0: np.ndarray,
+               tol: float = 0.05) -> float:
+    """Slope [%] above which the rope, not the wheels, holds the machine at ``S_r0``.
+
+    The static need rises with the slope; the knee is where it equals the pre-tension
+    (bisection to ``tol`` percent). ``inf`` if friction holds the machine up to 100 %.
+    """
+    target = params.si("pretension_kN")
+    lo, hi = 0.0, 100.0
+    if static_need(model, params, u0, hi) < target:
+        return float("inf")
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        if static_need(model, params, u0, mid) < target:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+__all__ = ["KEYS", "EquilibriumError", "InitialState", "initial_state", "knee_slope",
+           "static_need"]

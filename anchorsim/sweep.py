@@ -1,0 +1,274 @@
+"""Parameter sweeps: many simulations in parallel on Dask, streamed and resumable.
+
+Each point is one simulation of the same plan with some parameters changed. Points run on
+a Dask cluster (a local one, one process per core, by default; or an existing scheduler),
+each worker building the compiled model once and loading it from the disk cache. Rows
+stream to ``sweep.csv`` as points finish; a failed point records its error and the rest go
+on; running the same sweep into the same folder again skips the points already there.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import itertools
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from model.parameters import DEFINITION_BY_KEY, ParameterError, ParameterSet, _known
+from trajectories import MotionPlan, plan_to_dict
+
+METRICS: tuple[str, ...] = (
+    "rope_tension_min_kN", "rope_tension_max_kN", "rope_tension_mean_kN",
+    "rope_tension_range_kN", "rope_safety_factor_min", "anchor_safety_factor_min",
+    "harvester_slide_mm", "min_wheel_load_kN", "boom_lifting_moment_max_kNm",
+    "initial_rope_tension_kN", "initial_friction_saturated",
+)
+MAX_POINTS = 100_000
+
+
+@dataclass(frozen=True)
+class SweepAxis:
+    """One swept parameter: its TOML name and its values (boundary units)."""
+
+    name: str
+    values: tuple[float, ...]
+
+
+def parse_axis(name: str, spec: str) -> SweepAxis:
+    """``PARAM`` and ``START:STOP:STEP`` (STOP included) -> ``SweepAxis``.
+
+    A single number is a one-value axis. Raises ``ParameterError`` naming what is wrong.
+    """
+    _known(name, "sweep")
+    d = DEFINITION_BY_KEY[name]
+    parts = spec.split(":")
+    try:
+        nums = [float(x) for x in parts]
+    except ValueError:
+        raise ParameterError(
+            f"sweep {name}: '{spec}' is not START:STOP:STEP in {d.unit} (e.g. 50:100:5)"
+        ) from None
+    if len(nums) == 1:
+        values = (nums[0],)
+    elif len(nums) == 3:
+        start, stop, step = nums
+        if not all(math.isfinite(v) for v in nums) or step <= 0 or stop < start:
+            raise ParameterError(
+                f"sweep {name}: need finite START <= STOP and STEP > 0, got '{spec}'")
+        n = math.floor((stop - start) / step + 1e-9) + 1
+        if n > MAX_POINTS:
+            raise ParameterError(f"sweep {name}: {n} values is more than {MAX_POINTS}")
+        values = tuple(float(np.round(start + i * step, 12)) for i in range(n))
+    else:
+        raise ParameterError(f"sweep {name}: '{spec}' is not START:STOP:STEP or a number")
+    return SweepAxis(name, values)
+
+
+def sweep_points(axes: Iterable[SweepAxis]) -> list[dict[str, float]]:
+    """Cartesian product of the axes, as one override dict per point."""
+    axes = list(axes)
+    names = [a.name for a in axes]
+    if len(set(names)) != len(names):
+        raise ParameterError(f"sweep: a parameter is swept twice ({', '.join(names)})")
+    points = [dict(zip(names, combo, strict=True))
+              for combo in itertools.product(*(a.values for a in axes))]
+    if len(points) > MAX_POINTS:
+        raise ParameterError(f"sweep: {len(points)} points is more than {MAX_POINTS}")
+    return points
+
+
+def run_point(params: ParameterSet, plan: MotionPlan, overrides: dict[str, float],
+              dt: float, duration: float | None) -> dict[str, Any]:
+    """Simulate one point; returns its row (inputs, metrics, status). Never raises."""
+    from model.simulation import simulate
+
+    t0 = time.perf_counter()
+    row: dict[str, Any] = dict(overrides)
+    try:
+        res = simulate(params.replace(source="sweep", **overrides), plan, dt=dt,
+                       duration=duration)
+        row.update(res.key_figures())
+        row["status"] = "ok"
+    except Exception as exc:  # a failed point is recorded, the sweep goes on
+        row.update(dict.fromkeys(METRICS, float("nan")))
+        row["status"] = f"error: {type(exc).__name__}: {exc}".replace("\n", " ")
+    row["elapsed_s"] = round(time.perf_counter() - t0, 3)
+    return row
+
+
+def _key(point: dict[str, float], names: list[str]) -> tuple[float, ...]:
+    return tuple(float(f"{float(point[n]):.12g}") for n in names)
+
+
+def _definition(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan, dt: float,
+                duration: float | None) -> dict[str, Any]:
+    base = {"axes": {a.name: list(a.values) for a in axes}, "parameters": dict(params.values),
+            "plan": plan_to_dict(plan), "time_step_s": dt, "duration_s": duration}
+    digest = hashlib.sha256(json.dumps(base, sort_keys=True).encode()).hexdigest()[:16]
+    return {**base, "parameter_set": params.name, "fingerprint": digest}
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """A finished sweep.
+
+    Attributes
+    ----------
+    table : pandas.DataFrame
+        One row per point: swept inputs, metrics (units in the names), status.
+    axes : tuple[SweepAxis, ...]
+    path : pathlib.Path or None
+        The folder written, if any.
+    knees : list[dict]
+        Slope above which the rope holds the machine, per combination of the other axes
+        (when ``slope_percent`` is swept).
+    """
+
+    table: pd.DataFrame
+    axes: tuple[SweepAxis, ...]
+    path: Path | None
+    knees: list[dict[str, float]]
+
+    def plot(self):
+        """Curves of max/mean/range (one axis) or heat maps (two axes)."""
+        from .sweep_plots import plot_sweep
+
+        return plot_sweep(self)
+
+
+def run_sweep(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan, *,
+              out_dir: Path | None, dt: float = 1e-4, duration: float | None = None,
+              workers: int | None = None, scheduler: str | None = None,
+              progress: Callable[[int, int], None] | None = None,
+              plots: bool = True) -> SweepResult:
+    """Run the sweep (see module docstring); ``workers=1`` runs serially in-process."""
+    points = sweep_points(axes)
+    names = [a.name for a in axes]
+    columns = [*names, *METRICS, "status", "elapsed_s"]
+    rows: list[dict[str, Any]] = []
+    done: set[tuple[float, ...]] = set()
+    csv_path = None
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        definition = _definition(axes, params, plan, dt, duration)
+        meta = out_dir / "sweep.json"
+        csv_path = out_dir / "sweep.csv"
+        if meta.exists() and csv_path.exists():
+            old = json.loads(meta.read_text())
+            if old.get("fingerprint") != definition["fingerprint"]:
+                raise ParameterError(
+                    f"{out_dir} holds a different sweep (other axes, parameters, plan or "
+                    "step); choose another --out or remove that folder")
+            prev = pd.read_csv(csv_path)
+            rows = prev.to_dict("records")
+            done = {_key(r, names) for r in rows}
+        else:
+            from .output import provenance
+
+            _atomic_write(meta, json.dumps({**definition, "provenance": provenance(
+                {"sweep": definition["axes"]})}, indent=2, default=str) + "\n")
+            with csv_path.open("w", newline="") as fh:
+                csv.writer(fh).writerow(columns)
+    todo = [p for p in points if _key(p, names) not in done]
+    total, finished = len(points), len(points) - len(todo)
+    if progress:
+        progress(finished, total)
+
+    def record(row: dict[str, Any]) -> None:
+        nonlocal finished
+        rows.append(row)
+        if csv_path is not None:
+            with csv_path.open("a", newline="") as fh:  # one whole line per point
+                csv.writer(fh).writerow([row.get(c, "") for c in columns])
+        finished += 1
+        if progress:
+            progress(finished, total)
+
+    if todo:
+        if workers == 1 and scheduler is None:
+            for p in todo:
+                record(run_point(params, plan, p, dt, duration))
+        else:
+            _run_dask(todo, params, plan, dt, duration, workers, scheduler, record)
+    table = pd.DataFrame(rows, columns=columns)
+    order = table[names].apply(tuple, axis=1).map({_key(p, names): i for i, p in
+                                                   enumerate(points)}.get)
+    table = table.assign(_o=order).sort_values("_o").drop(columns="_o").reset_index(drop=True)
+    knees = _knees(axes, params, plan)
+    result = SweepResult(table, tuple(axes), out_dir, knees)
+    if out_dir is not None:
+        _atomic_write(out_dir / "sweep.csv", table.to_csv(index=False))
+        if knees:
+            _atomic_write(out_dir / "knee.json", json.dumps(knees, indent=2) + "\n")
+        if plots:
+            fig = result.plot()
+            tmp = out_dir / ".sweep.png.tmp.png"
+            fig.savefig(tmp, dpi=110)
+            os.replace(tmp, out_dir / "sweep.png")
+    return result
+
+
+def _run_dask(todo: list[dict[str, float]], params: ParameterSet, plan: MotionPlan,
+              dt: float, duration: float | None, workers: int | None, scheduler: str | None,
+              record: Callable[[dict[str, Any]], None]) -> None:
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    from model.simulation import compiled_integrator
+
+    compiled_integrator()  # compile once here: the workers load it from the disk cache
+    if scheduler:
+        client, cluster = Client(scheduler), None
+    else:
+        n = workers or os.cpu_count() or 1
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+    try:
+        p_f, plan_f = client.scatter(params, broadcast=True), client.scatter(plan, broadcast=True)
+        futures = [client.submit(run_point, p_f, plan_f, p, dt, duration, pure=False)
+                   for p in todo]
+        for fut in as_completed(futures):
+            record(fut.result())
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _knees(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan) -> list[dict]:
+    """Knee slope per combination of the non-slope axes (if slope is swept; <= 50)."""
+    if "slope_percent" not in [a.name for a in axes]:
+        return []
+    others = [a for a in axes if a.name != "slope_percent"]
+    combos = sweep_points(others) if others else [{}]
+    if len(combos) > 50:
+        return []
+    from model.simulation import compiled_integrator, plan_inputs
+    from model.statics import knee_slope
+
+    model, _ = compiled_integrator()
+    u0 = plan_inputs(plan)(np.array([0.0]))[0]
+    out = []
+    for c in combos:
+        try:
+            k = knee_slope(model, params.replace(source="sweep", **c), u0)
+        except Exception:  # reported as unknown, the sweep itself stands
+            k = float("nan")
+        out.append({**c, "knee_slope_percent": k})
+    return out
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)

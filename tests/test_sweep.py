@@ -1,0 +1,93 @@
+"""Sweeps: axes, the cartesian product, streaming, resume, failures, Dask, the knee."""
+
+import json
+
+import pandas as pd
+import pytest
+
+import model.simulation
+from anchorsim import sweep as sw
+from anchorsim.cli import EXIT_INPUT, EXIT_OK, main
+from model.parameters import ParameterError, load_parameters
+from trajectories import load_plan
+
+
+def test_axis_parsing_includes_the_stop_value():
+    assert sw.parse_axis("slope_percent", "50:100:25").values == (50.0, 75.0, 100.0)
+    assert sw.parse_axis("pretension_kN", "12.5").values == (12.5,)
+    assert sw.parse_axis("wheel_friction", "0.4:0.5:0.05").values == (0.4, 0.45, 0.5)
+
+
+@pytest.mark.parametrize("name,spec,needle", [
+    ("slope_percnt", "50:60:5", "did you mean 'slope_percent'"),
+    ("slope_percent", "60:50:5", "START <= STOP"),
+    ("slope_percent", "50:60:0", "STEP > 0"),
+    ("slope_percent", "fifty", "START:STOP:STEP"),
+])
+def test_bad_axes_are_refused_clearly(name, spec, needle):
+    with pytest.raises(ParameterError, match=needle):
+        sw.parse_axis(name, spec)
+
+
+def test_cartesian_product():
+    pts = sw.sweep_points([sw.parse_axis("slope_percent", "50:60:10"),
+                           sw.parse_axis("pretension_kN", "10:30:10")])
+    assert len(pts) == 6 and pts[1] == {"slope_percent": 50.0, "pretension_kN": 20.0}
+
+
+REAL_SIMULATE = model.simulation.simulate
+
+
+def _tiny(tmp_path, monkeypatch, calls, fail_at=None):
+    def counting(params, plan, **kw):
+        calls.append(params["slope_percent"])
+        if params["slope_percent"] == fail_at:
+            raise RuntimeError("boom")
+        return REAL_SIMULATE(params, plan, **kw)
+
+    monkeypatch.setattr(model.simulation, "simulate", counting)
+    axes = [sw.parse_axis("slope_percent", "40:60:10")]
+    return sw.run_sweep(axes, load_parameters("paper-fit"), load_plan("paper"),
+                        out_dir=tmp_path, duration=0.3, workers=1, plots=False)
+
+
+def test_rows_stream_and_an_interrupted_sweep_resumes(tmp_path, monkeypatch):
+    calls = []
+    first = _tiny(tmp_path, monkeypatch, calls)
+    assert calls == [40.0, 50.0, 60.0]
+    csv = tmp_path / "sweep.csv"
+    lines = csv.read_text().splitlines()
+    csv.write_text("\n".join(lines[:2]) + "\n")  # as if stopped after the first point
+    calls.clear()
+    again = _tiny(tmp_path, monkeypatch, calls)
+    assert calls == [50.0, 60.0]
+    pd.testing.assert_frame_equal(again.table.drop(columns="elapsed_s"),
+                                  first.table.drop(columns="elapsed_s"))
+
+
+def test_a_failed_point_is_recorded_and_the_rest_go_on(tmp_path, monkeypatch):
+    res = _tiny(tmp_path, monkeypatch, [], fail_at=50.0)
+    status = res.table.set_index("slope_percent")["status"]
+    assert status[40.0] == "ok" and status[60.0] == "ok"
+    assert status[50.0].startswith("error: RuntimeError: boom")
+
+
+def test_a_different_sweep_into_the_same_folder_is_refused(tmp_path, capsys):
+    args = ["sweep", "slope_percent", "40:50:10", "--duration", "0.2", "--workers", "1",
+            "--no-plots", "--out", str(tmp_path)]
+    assert main(args) == EXIT_OK
+    args[2] = "40:60:10"
+    assert main(args) == EXIT_INPUT
+    assert "holds a different sweep" in capsys.readouterr().err
+
+
+def test_dask_workers_give_the_serial_numbers_and_the_knee(tmp_path):
+    axes = [sw.parse_axis("slope_percent", "50:60:10")]
+    params, plan = load_parameters("paper-fit"), load_plan("paper")
+    serial = sw.run_sweep(axes, params, plan, out_dir=None, duration=0.5, workers=1)
+    dask = sw.run_sweep(axes, params, plan, out_dir=tmp_path, duration=0.5, workers=2)
+    cols = [c for c in serial.table.columns if c != "elapsed_s"]
+    pd.testing.assert_frame_equal(dask.table[cols], serial.table[cols])
+    assert (tmp_path / "sweep.png").exists()
+    knee = json.loads((tmp_path / "knee.json").read_text())[0]["knee_slope_percent"]
+    assert 55.0 < knee < 59.0  # Fig. 4: ~55 %; paper-fit is fitted to it (with 65 kN)
