@@ -11,6 +11,7 @@ Conventions shared by every sub-command:
 from __future__ import annotations
 
 import logging
+import math
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -254,6 +255,93 @@ def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
         click.echo(f"knee: the rope holds the machine above {k['knee_slope_percent']:.1f} % "
                    f"slope{' (' + others + ')' if others else ''}")
     click.echo(f"wrote {out_dir}/sweep.csv ({len(res.table)} points, {bad} failed)")
+
+
+@cli.command()
+@CONFIG_OPTION
+@PLAN_OPTION
+@click.option("--required-rope-factor", type=float, default=2.0, show_default=True,
+              metavar="N", help="Required rope margin [n_r].")
+@click.option("--required-anchor-factor", type=float, default=2.0, show_default=True,
+              metavar="N", help="Required anchor margin [n_at].")
+@click.option("--slide-tolerance-mm", type=float, default=10.0, show_default=True,
+              metavar="MM", help="Largest admissible movement down the slope [mm].")
+@click.option("--slopes", default="30:100:5", show_default=True, metavar="START:STOP:STEP",
+              help="Slopes of the map [%].")
+@click.option("--pretensions", default="5:50:5", show_default=True,
+              metavar="START:STOP:STEP", help="Pre-tensions of the map [kN].")
+@click.option("--dt", type=float, default=1e-4, show_default=True, metavar="SECONDS",
+              help="Fixed RK4 time step [s].")
+@click.option("--duration", type=float, default=None, metavar="SECONDS",
+              help="Simulated time per point [s] (default: the plan's).")
+@click.option("--workers", type=click.IntRange(min=1), default=None, metavar="N",
+              help="Local Dask worker processes for the map (default: one per core).")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Use an existing Dask scheduler for the map.")
+@click.option("--no-map", is_flag=True, help="Only the largest safe slope, no map.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("out/envelope"), show_default=True, metavar="DIR",
+              help="Folder for envelope.csv, envelope.png, envelope.json.")
+@click.option("--no-plots", is_flag=True, help="Skip envelope.png.")
+def envelope(config: str | None, plan_name: str, required_rope_factor: float,
+             required_anchor_factor: float, slide_tolerance_mm: float, slopes: str,
+             pretensions: str, dt: float, duration: float | None, workers: int | None,
+             scheduler: str | None, no_map: bool, out_dir: Path, no_plots: bool) -> None:
+    """The safe operating envelope of a setup.
+
+    First the largest slope at which the setup (its own pre-tension) holds both margins
+    and does not slide, by bisection on the model; then a slope x pre-tension map of the
+    safe region, marking whether the rope margin, the anchor margin or sliding limits.
+    """
+    import json
+
+    from tqdm import tqdm
+
+    from trajectories import load_plan
+
+    from .envelope import Requirements, boundary, envelope_map, max_safe_slope, write_envelope
+    from .output import atomic_output_dir, provenance
+    from .sweep import parse_axis
+
+    if workers is not None and scheduler is not None:
+        raise click.UsageError("give either --workers or --scheduler, not both")
+    params = _parameters(config, None, None)
+    motion = load_plan(plan_name)
+    req = Requirements(required_rope_factor, required_anchor_factor, slide_tolerance_mm)
+    s_axis, p_axis = parse_axis("slope_percent", slopes), parse_axis("pretension_kN", pretensions)
+    with tqdm(desc="largest safe slope", unit="run", disable=None) as bar:
+        lim = max_safe_slope(params, motion, req, dt=dt, duration=duration,
+                             progress=lambda n: bar.update(1))
+    if math.isnan(lim.max_safe_slope_percent):
+        click.echo(f"not safe even on level ground: {', '.join(lim.limited_by)}")
+    else:
+        click.echo(f"largest safe slope at {params['pretension_kN']:g} kN pre-tension: "
+                   f"{lim.max_safe_slope_percent:.1f} % (+-{lim.tolerance_percent / 2:g}); "
+                   + (f"above it: {', '.join(lim.limited_by)}" if lim.limited_by else
+                      "safe over the whole range"))
+    with atomic_output_dir(out_dir) as tmp:
+        record = {"max_safe_slope_percent": lim.max_safe_slope_percent,
+                  "limited_by": list(lim.limited_by), "simulations": lim.simulations,
+                  "requirements": req.__dict__}
+        if not no_map:
+            with tqdm(total=1, desc="map", unit="point", disable=None) as bar:
+
+                def progress(done: int, total: int) -> None:
+                    bar.total, bar.n = total, done
+                    bar.refresh()
+
+                table = envelope_map(params, motion, req, s_axis, p_axis, out_dir=None, dt=dt,
+                                     duration=duration, workers=workers, scheduler=scheduler,
+                                     progress=progress)
+            write_envelope(tmp, table, req, params.name, plots=not no_plots)
+            b = boundary(table)
+            record["map_boundary"] = b.to_dict("records")
+            click.echo(b.to_string(index=False, float_format=lambda v: f"{v:.1f}"))
+        (tmp / "envelope.json").write_text(json.dumps(
+            {**record, "provenance": provenance({"parameters": params.as_dict(),
+                                                 "plan": motion.name, "time_step_s": dt})},
+            indent=2, default=str) + "\n")
+    click.echo(f"wrote {out_dir}/")
 
 
 def format_phase_table(motion: MotionPlan) -> str:

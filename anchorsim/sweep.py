@@ -31,7 +31,7 @@ METRICS: tuple[str, ...] = (
     "rope_tension_min_kN", "rope_tension_max_kN", "rope_tension_mean_kN",
     "rope_tension_range_kN", "rope_safety_factor_min", "anchor_safety_factor_min",
     "harvester_slide_mm", "min_wheel_load_kN", "boom_lifting_moment_max_kNm",
-    "initial_rope_tension_kN", "initial_friction_saturated",
+    "initial_rope_tension_kN", "initial_slide_mm", "initial_friction_saturated",
 )
 MAX_POINTS = 100_000
 
@@ -221,17 +221,20 @@ def run_sweep(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan, *,
 def _run_dask(todo: list[dict[str, float]], params: ParameterSet, plan: MotionPlan,
               dt: float, duration: float | None, workers: int | None, scheduler: str | None,
               record: Callable[[dict[str, Any]], None]) -> None:
+    import logging
+
     from dask.distributed import Client, LocalCluster, as_completed
 
     from model.simulation import compiled_integrator
 
+    logging.getLogger("distributed").setLevel(logging.WARNING)
     compiled_integrator()  # compile once here: the workers load it from the disk cache
     if scheduler:
         client, cluster = Client(scheduler), None
     else:
         n = workers or os.cpu_count() or 1
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+                               dashboard_address=None, silence_logs=logging.WARNING)
         client = Client(cluster)
     try:
         p_f, plan_f = client.scatter(params, broadcast=True), client.scatter(plan, broadcast=True)

@@ -142,6 +142,7 @@ class SimulationResult:
             "min_wheel_load_kN": float(loads.min() * 1e-3),
             "boom_lifting_moment_max_kNm": float(lift.max()),
             "initial_rope_tension_kN": self.initial.rope_tension * 1e-3,
+            "initial_slide_mm": self.initial.slide * 1e3,
             "initial_friction_saturated": bool(self.initial.friction_saturated),
         }
 

@@ -1,0 +1,167 @@
+"""The safe operating envelope: where a setup holds both margins and does not slide.
+
+A point (slope, pre-tension, ...) is safe when, over the whole operation,
+``n_r,min >= [n_r]`` (eqn. 17), ``n_at,min >= [n_at]`` (eqn. 18) and the harvester moves
+along the slope by no more than a tolerance (settling when parked plus sliding during the
+operation, up or down). Wheel lift-off is reported beside, not counted.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from model.parameters import ParameterSet
+from trajectories import MotionPlan
+
+from .sweep import SweepAxis, run_point, run_sweep
+
+CRITERIA = ("rope", "anchor", "slide")
+
+
+@dataclass(frozen=True)
+class Requirements:
+    """What 'safe' means: required margins and the sliding tolerance."""
+
+    rope_factor: float = 2.0
+    anchor_factor: float = 2.0
+    slide_tolerance_mm: float = 10.0
+
+
+def limits(row: dict[str, Any], req: Requirements) -> list[str]:
+    """Which criteria a simulated point violates ([] = safe)."""
+    if row.get("status") != "ok":
+        return ["error"]
+    out = []
+    if row["rope_safety_factor_min"] < req.rope_factor:
+        out.append("rope")
+    if row["anchor_safety_factor_min"] < req.anchor_factor:
+        out.append("anchor")
+    # Distance moved along the slope: settling when parked plus the operation's slide
+    # (which may go uphill when the rope pulls harder than the slope).
+    if abs(row["initial_slide_mm"]) + abs(row["harvester_slide_mm"]) > req.slide_tolerance_mm:
+        out.append("slide")
+    return out
+
+
+@dataclass(frozen=True)
+class SlopeLimit:
+    """Result of the bisection on the slope for one setup."""
+
+    max_safe_slope_percent: float  # nan if not safe even at the lowest slope
+    limited_by: tuple[str, ...]  # criteria that fail just above it
+    simulations: int
+    tolerance_percent: float
+
+
+def max_safe_slope(params: ParameterSet, plan: MotionPlan, req: Requirements, *,
+                   dt: float = 1e-4, duration: float | None = None, lo: float = 0.0,
+                   hi: float = 100.0, tol: float = 0.5,
+                   progress: Callable[[int], None] | None = None) -> SlopeLimit:
+    """Largest slope in [lo, hi] at which the setup is safe, by bisection on the model.
+
+    Assumes safety is lost only once as the slope rises (steeper is never safer).
+    """
+    n = 0
+
+    def check(slope: float) -> list[str]:
+        nonlocal n
+        n += 1
+        if progress:
+            progress(n)
+        return limits(run_point(params, plan, {"slope_percent": slope}, dt, duration), req)
+
+    bad_hi = check(hi)
+    if not bad_hi:
+        return SlopeLimit(hi, (), n, tol)
+    bad_lo = check(lo)
+    if bad_lo:
+        return SlopeLimit(math.nan, tuple(bad_lo), n, tol)
+    failing = bad_hi
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        bad = check(mid)
+        if bad:
+            hi, failing = mid, bad
+        else:
+            lo = mid
+    return SlopeLimit(lo, tuple(failing), n, tol)
+
+
+def envelope_map(params: ParameterSet, plan: MotionPlan, req: Requirements,
+                 slopes: SweepAxis, pretensions: SweepAxis, *, out_dir: Path | None,
+                 dt: float = 1e-4, duration: float | None = None, workers: int | None = None,
+                 scheduler: str | None = None,
+                 progress: Callable[[int, int], None] | None = None) -> pd.DataFrame:
+    """Slope x pre-tension map; each point with what limits it (``limit`` column)."""
+    res = run_sweep([slopes, pretensions], params, plan, out_dir=out_dir, dt=dt,
+                    duration=duration, workers=workers, scheduler=scheduler,
+                    progress=progress, plots=False)
+    table = res.table.copy()
+    table["limit"] = ["+".join(limits(r, req)) or "safe" for r in table.to_dict("records")]
+    table["wheel_lift_off"] = table["min_wheel_load_kN"] <= 0.0
+    return table
+
+
+def plot_envelope(table: pd.DataFrame, req: Requirements, title: str):
+    """Map of the limiting criterion over slope x pre-tension, with the safe boundary."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    cats = sorted(set(table["limit"]), key=lambda c: (c != "safe", c))
+    colours = {"safe": "#4caf50", "rope": "#e53935", "anchor": "#fb8c00", "slide": "#1e88e5"}
+    palette = [colours.get(c, colours.get(c.split("+")[0], "#777")) for c in cats]
+    code = table["limit"].map({c: i for i, c in enumerate(cats)})
+    grid = table.assign(code=code).pivot_table(index="pretension_kN", columns="slope_percent",
+                                               values="code")
+    fig, ax = plt.subplots(figsize=(9, 5.5), constrained_layout=True)
+    ax.pcolormesh(grid.columns, grid.index, grid.to_numpy(), shading="nearest",
+                  cmap=ListedColormap(palette), vmin=-0.5, vmax=len(cats) - 0.5)
+    multi = table[table["limit"].str.contains(r"\+")]
+    ax.scatter(multi["slope_percent"], multi["pretension_kN"], marker="x", color="k", s=14,
+               label="more than one criterion")
+    lift = table[table["wheel_lift_off"]]
+    ax.scatter(lift["slope_percent"], lift["pretension_kN"], marker=".", color="w", s=10,
+               label="a wheel lifts off")
+    handles = [Patch(color=p, label=c) for c, p in zip(cats, palette, strict=True)]
+    ax.legend(handles=handles + ax.get_legend_handles_labels()[0], fontsize=8,
+              loc="upper left", bbox_to_anchor=(1.01, 1))
+    ax.set_xlabel("slope [%]")
+    ax.set_ylabel("pre-tension [kN]")
+    ax.set_title(f"{title}: safe where n_r >= {req.rope_factor:g}, n_at >= "
+                 f"{req.anchor_factor:g}, slide <= {req.slide_tolerance_mm:g} mm")
+    return fig
+
+
+def write_envelope(out_dir: Path, table: pd.DataFrame, req: Requirements, title: str,
+                   plots: bool) -> None:
+    """envelope.csv and envelope.png, each written atomically."""
+    tmp = out_dir / ".envelope.csv.tmp"
+    table.to_csv(tmp, index=False)
+    os.replace(tmp, out_dir / "envelope.csv")
+    if plots:
+        fig = plot_envelope(table, req, title)
+        tmp_png = out_dir / ".envelope.tmp.png"
+        fig.savefig(tmp_png, dpi=110)
+        os.replace(tmp_png, out_dir / "envelope.png")
+
+
+def boundary(table: pd.DataFrame) -> pd.DataFrame:
+    """Per pre-tension, the largest slope of the map that is safe (nan if none)."""
+    rows = []
+    for s_r0, g in table.groupby("pretension_kN"):
+        safe = g[g["limit"] == "safe"]["slope_percent"]
+        rows.append({"pretension_kN": s_r0,
+                     "max_safe_slope_percent": float(safe.max()) if len(safe) else np.nan})
+    return pd.DataFrame(rows)

@@ -1,0 +1,42 @@
+"""The safe envelope: classification, the bisection on the slope, the command."""
+
+import json
+
+from anchorsim.cli import EXIT_OK, main
+from anchorsim.envelope import Requirements, limits, max_safe_slope
+from anchorsim.sweep import run_point
+from model.parameters import load_parameters
+from trajectories import load_plan
+
+OK = {"status": "ok", "rope_safety_factor_min": 5.0, "anchor_safety_factor_min": 3.0,
+      "initial_slide_mm": 0.0, "harvester_slide_mm": 2.0}
+
+
+def test_limits_names_each_failing_criterion():
+    req = Requirements()
+    assert limits(OK, req) == []
+    assert limits({**OK, "rope_safety_factor_min": 1.9}, req) == ["rope"]
+    assert limits({**OK, "anchor_safety_factor_min": 1.0, "harvester_slide_mm": -12.0},
+                  req) == ["anchor", "slide"]
+    assert limits({**OK, "initial_slide_mm": 9.0}, req) == ["slide"]
+    assert limits({"status": "error: x"}, req) == ["error"]
+
+
+def test_bisection_brackets_the_largest_safe_slope():
+    params, plan, req = load_parameters("paper-fit"), load_plan("paper"), Requirements()
+    lim = max_safe_slope(params, plan, req, duration=1.5, tol=2.0)
+    s = lim.max_safe_slope_percent
+    assert 0 < s < 100 and lim.limited_by
+    below = run_point(params, plan, {"slope_percent": s}, 1e-4, 1.5)
+    above = run_point(params, plan, {"slope_percent": s + lim.tolerance_percent}, 1e-4, 1.5)
+    assert limits(below, req) == []
+    assert limits(above, req) != []
+
+
+def test_envelope_command_writes_its_record(tmp_path):
+    out = tmp_path / "env"
+    assert main(["envelope", "--config", "paper-fit", "--duration", "0.5", "--no-map",
+                 "--out", str(out)]) == EXIT_OK
+    rec = json.loads((out / "envelope.json").read_text())
+    assert rec["requirements"]["rope_factor"] == 2.0
+    assert 0 < rec["max_safe_slope_percent"] <= 100
