@@ -35,6 +35,84 @@ def static_need_kN(name: str) -> float:
     return m * G * (math.sin(a) - mu * math.cos(a)) / (math.sqrt(1 - sb**2) + mu * sb) / 1e3
 
 
+def fig4_section(img: Path) -> list[str]:
+    """Fig. 4: rope tension against slope for both sets, the knee, the boom moment."""
+    import matplotlib.pyplot as plt
+
+    from anchorsim.sweep import parse_axis, run_sweep
+    from model.reference import FIG4
+
+    plan = load_plan("paper")
+    axis = parse_axis("slope_percent", "50:100:5")
+    tables, knees = {}, {}
+    for name in SETS:
+        res = run_sweep([axis], load_parameters(name), plan, out_dir=None, workers=2,
+                        plots=False)
+        tables[name], knees[name] = res.table, res.knees[0]["knee_slope_percent"]
+    moment = run_sweep([parse_axis("slope_percent", "27:100:73")], load_parameters("paper-fit"),
+                       plan, out_dir=None, workers=1, plots=False).table
+    m27, m100 = moment["boom_lifting_moment_max_kNm"]
+    fig, axs = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True, sharey=True)
+    for ax, name in zip(axs, SETS, strict=True):
+        t = tables[name]
+        for col, mk, lab in (("rope_tension_max_kN", "o-", "max"),
+                             ("rope_tension_mean_kN", "s-", "mean"),
+                             ("rope_tension_range_kN", "^-", "range")):
+            ax.plot(t["slope_percent"], t[col], mk, label=f"ours: {lab}")
+        for key, mk in (("max_kN", "o"), ("mean_kN", "s"), ("range_kN", "^")):
+            ax.plot(FIG4["slope_percent"], FIG4[key], mk, ms=10, mfc="none", mec="k")
+        ax.axvline(knees[name], color="0.5", ls=":", label=f"our knee {knees[name]:.1f} %")
+        ax.axvline(FIG4["knee_percent"], color="k", ls="--", lw=0.8, label="paper's knee 55 %")
+        ax.set_title(f"`{name}`")
+        ax.set_xlabel("slope [%]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    axs[0].set_ylabel("rope tension [kN] (open black: the paper's end points)")
+    fig.savefig(img / "fig4.png", dpi=100)
+    out = [
+        "## 5. Fig. 4: rope tension against slope",
+        "",
+        "`anchorsim sweep slope_percent 50:100:5 --config paper-fit` (and `--config paper`). "
+        "Range: the largest difference of adjacent extrema (eqn. 16).",
+        "",
+        "![Fig. 4](img/fig4.png)",
+        "",
+        "| slope [%] | paper: max / mean / range [kN] | `paper` max / mean / range | "
+        "`paper-fit` max / mean / range |",
+        "|---|---|---|---|",
+    ]
+    for i, slope in enumerate(axis.values):
+        paper = "19 / 16 / 6" if slope == 50 else ("72 / 65 / 14" if slope == 100 else "")
+        cells = [" / ".join(f"{tables[n].iloc[i][c]:.1f}" for c in (
+            "rope_tension_max_kN", "rope_tension_mean_kN", "rope_tension_range_kN"))
+            for n in SETS]
+        out.append(f"| {slope:g} | {paper} | {cells[0]} | {cells[1]} |")
+    out += [
+        "",
+        f"**Knee** (the slope above which the rope, not the wheels, holds the parked machine "
+        f"at S_r0 = 10 kN): paper ~55 %; ours {knees['paper']:.1f} % (`paper`) and "
+        f"{knees['paper-fit']:.1f} % (`paper-fit`, whose friction is fitted to the paper's "
+        "knee and its 65 kN mean at 100 %).",
+        "",
+        "**Why the curves differ.** Below the knee both agree in kind: the tension stays near "
+        "the pre-tension. Above it our machine is at its friction limit and slides a few "
+        "centimetres during the operation (more when the far wheels lift off with the crane "
+        "at the side), so the rope takes the dynamic surplus as well: our maxima and ranges "
+        "are higher than the paper's, and our mean exceeds the static need, which the "
+        "paper's mean follows. The paper's model must hold the machine more firmly "
+        "(section 2).",
+        "",
+        f"**Boom lifting moment** (head + log about the boom pivot, the maximum over the "
+        f"operation): {m27:.1f} kN m at 27 % and {m100:.1f} kN m at 100 % slope, "
+        f"{(m100 / m27 - 1) * 100:+.0f} %; the paper reports about +30 %. Ours counts only the "
+        "head and log; with the crane pointing downhill the slope tilts their weight "
+        "towards the boom's lever arm, but most of the operation is spent slewed to the "
+        "side, where the slope changes the lever little.",
+        "",
+    ]
+    return out
+
+
 def main() -> None:
     runs = {name: simulate(name) for name in SETS}
     fine = simulate("paper-fit", dt=5e-5)
@@ -155,6 +233,7 @@ def main() -> None:
         "do not (tested in `tests/test_model_physics.py`).",
         "",
     ]
+    lines += fig4_section(img)
     (DOCS / "validation.md").write_text("\n".join(lines))
     print(f"wrote {DOCS / 'validation.md'}")
 
