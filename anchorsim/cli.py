@@ -114,6 +114,27 @@ PLAN_OPTION = click.option(
     "--plan", "plan_name", default="paper", show_default=True, metavar="paper|idle|FILE.json",
     help="Crane motion plan: a built-in name or a plan file.",
 )
+SLOPE_OPTION = click.option("--slope-percent", "slope", type=float, default=None, metavar="X",
+                            help="Override the ground slope [%] (100 % = 45 deg).")
+PRETENSION_OPTION = click.option("--pretension-kN", "pretension", type=float, default=None,
+                                 metavar="X", help="Override the rope pre-tension S_r0 [kN].")
+DT_OPTION = click.option("--dt", type=float, default=1e-4, show_default=True,
+                         metavar="SECONDS", help="Fixed RK4 time step [s].")
+DURATION_OPTION = click.option(
+    "--duration", type=float, default=None, metavar="SECONDS",
+    help="Simulated time [s] (default: the plan's; longer keeps the crane still).")
+ROPE_FACTOR_OPTION = click.option(
+    "--required-rope-factor", type=float, default=2.0, show_default=True, metavar="N",
+    help="Required rope margin [n_r] (breaking force / tension).")
+ANCHOR_FACTOR_OPTION = click.option(
+    "--required-anchor-factor", type=float, default=2.0, show_default=True, metavar="N",
+    help="Required anchor margin [n_at] (uprooting force / pull).")
+WORKERS_OPTION = click.option(
+    "--workers", type=click.IntRange(min=1), default=None, metavar="N",
+    help="Local Dask worker processes (default: one per core; 1 = serial).")
+SCHEDULER_OPTION = click.option(
+    "--scheduler", default=None, metavar="ADDRESS",
+    help="Use an existing Dask scheduler (e.g. tcp://host:8786) instead.")
 
 
 def _parameters(config: str | None, slope: float | None,
@@ -129,18 +150,12 @@ def _parameters(config: str | None, slope: float | None,
 @cli.command()
 @CONFIG_OPTION
 @PLAN_OPTION
-@click.option("--slope-percent", "slope", type=float, default=None, metavar="X",
-              help="Override the ground slope [%] (100 % = 45 deg).")
-@click.option("--pretension-kN", "pretension", type=float, default=None, metavar="X",
-              help="Override the rope pre-tension S_r0 [kN].")
-@click.option("--dt", type=float, default=1e-4, show_default=True, metavar="SECONDS",
-              help="Fixed RK4 time step [s].")
-@click.option("--duration", type=float, default=None, metavar="SECONDS",
-              help="Simulated time [s] (default: the plan's; longer keeps the crane still).")
-@click.option("--required-rope-factor", type=float, default=2.0, show_default=True,
-              metavar="N", help="Required rope margin [n_r] (breaking force / tension).")
-@click.option("--required-anchor-factor", type=float, default=2.0, show_default=True,
-              metavar="N", help="Required anchor margin [n_at] (uprooting force / pull).")
+@SLOPE_OPTION
+@PRETENSION_OPTION
+@DT_OPTION
+@DURATION_OPTION
+@ROPE_FACTOR_OPTION
+@ANCHOR_FACTOR_OPTION
 @click.option("--csv-rate", type=click.FloatRange(min=0, min_open=True), default=1000.0,
               show_default=True, metavar="HZ",
               help="Sampling rate of timeseries.csv [Hz]; the parquet file has every step.")
@@ -174,12 +189,9 @@ def simulate(config: str | None, plan_name: str, slope: float | None,
 @cli.command()
 @CONFIG_OPTION
 @PLAN_OPTION
-@click.option("--slope-percent", "slope", type=float, default=None, metavar="X",
-              help="Override the ground slope [%].")
-@click.option("--pretension-kN", "pretension", type=float, default=None, metavar="X",
-              help="Override the rope pre-tension S_r0 [kN].")
-@click.option("--dt", type=float, default=1e-4, show_default=True, metavar="SECONDS",
-              help="Time step [s] to check against RK4's stability bound.")
+@SLOPE_OPTION
+@PRETENSION_OPTION
+@DT_OPTION
 @click.option("--max-hz", type=float, default=300.0, show_default=True, metavar="HZ",
               help="List modes up to this frequency [Hz].")
 def modes(config: str | None, plan_name: str, slope: float | None, pretension: float | None,
@@ -199,17 +211,13 @@ def modes(config: str | None, plan_name: str, slope: float | None, pretension: f
 @click.argument("axes", nargs=-1, required=True, metavar="PARAM START:STOP:STEP [...]")
 @CONFIG_OPTION
 @PLAN_OPTION
-@click.option("--dt", type=float, default=1e-4, show_default=True, metavar="SECONDS",
-              help="Fixed RK4 time step [s].")
-@click.option("--duration", type=float, default=None, metavar="SECONDS",
-              help="Simulated time per point [s] (default: the plan's).")
+@DT_OPTION
+@DURATION_OPTION
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               default=Path("out/sweep"), show_default=True, metavar="DIR",
               help="Folder for sweep.csv (streamed, resumable), sweep.json and sweep.png.")
-@click.option("--workers", type=click.IntRange(min=1), default=None, metavar="N",
-              help="Local Dask worker processes (default: one per core; 1 = serial).")
-@click.option("--scheduler", default=None, metavar="ADDRESS",
-              help="Use an existing Dask scheduler (e.g. tcp://host:8786) instead.")
+@WORKERS_OPTION
+@SCHEDULER_OPTION
 @click.option("--no-plots", is_flag=True, help="Skip sweep.png.")
 def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
           duration: float | None, out_dir: Path, workers: int | None, scheduler: str | None,
@@ -260,24 +268,18 @@ def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
 @cli.command()
 @CONFIG_OPTION
 @PLAN_OPTION
-@click.option("--required-rope-factor", type=float, default=2.0, show_default=True,
-              metavar="N", help="Required rope margin [n_r].")
-@click.option("--required-anchor-factor", type=float, default=2.0, show_default=True,
-              metavar="N", help="Required anchor margin [n_at].")
+@ROPE_FACTOR_OPTION
+@ANCHOR_FACTOR_OPTION
 @click.option("--slide-tolerance-mm", type=float, default=10.0, show_default=True,
               metavar="MM", help="Largest admissible movement down the slope [mm].")
 @click.option("--slopes", default="30:100:5", show_default=True, metavar="START:STOP:STEP",
               help="Slopes of the map [%].")
 @click.option("--pretensions", default="5:50:5", show_default=True,
               metavar="START:STOP:STEP", help="Pre-tensions of the map [kN].")
-@click.option("--dt", type=float, default=1e-4, show_default=True, metavar="SECONDS",
-              help="Fixed RK4 time step [s].")
-@click.option("--duration", type=float, default=None, metavar="SECONDS",
-              help="Simulated time per point [s] (default: the plan's).")
-@click.option("--workers", type=click.IntRange(min=1), default=None, metavar="N",
-              help="Local Dask worker processes for the map (default: one per core).")
-@click.option("--scheduler", default=None, metavar="ADDRESS",
-              help="Use an existing Dask scheduler for the map.")
+@DT_OPTION
+@DURATION_OPTION
+@WORKERS_OPTION
+@SCHEDULER_OPTION
 @click.option("--no-map", is_flag=True, help="Only the largest safe slope, no map.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               default=Path("out/envelope"), show_default=True, metavar="DIR",

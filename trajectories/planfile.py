@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from .errors import PlanError
-from .links import LINK_BY_NAME, LINK_NAMES, LINKS, LinkInfo, LinkMotion
+from .links import LINK_NAMES, LINKS, LinkInfo, LinkMotion
 from .plan import MotionPlan
 
 FORMAT = "anchorsim-plan/1"
@@ -62,6 +62,13 @@ def _shortest_in_unit(x_si: float, scale: float) -> float:
     return x_si / scale
 
 
+def _check_known(keys: Any, allowed: tuple[str, ...] | list[str], what: str, where: str) -> None:
+    for key in keys:
+        if key not in allowed:
+            raise PlanError(f"{where}: unknown {what} '{key}' (allowed: {', '.join(allowed)})"
+                            + _suggest(key, allowed))
+
+
 def _number(value: Any, where: str, *, positive: bool, allow_zero: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise PlanError(f"{where}: expected a number, got {json.dumps(value)}")
@@ -84,23 +91,13 @@ def plan_from_dict(data: Any, *, source: str = "plan") -> MotionPlan:
     """
     if not isinstance(data, dict):
         raise PlanError(f"{source}: the top level must be a JSON object with a 'links' entry")
-    for key in data:
-        if key not in _TOP_KEYS:
-            raise PlanError(
-                f"{source}: unknown entry '{key}' (allowed: {', '.join(_TOP_KEYS)})"
-                + _suggest(key, _TOP_KEYS)
-            )
+    _check_known(data, _TOP_KEYS, "entry", source)
     if data.get("format", FORMAT) != FORMAT:
         raise PlanError(f"{source}: format must be '{FORMAT}', got {data['format']!r}")
     links = data.get("links")
     if not isinstance(links, dict):
         raise PlanError(f"{source}: missing 'links' object with entries {', '.join(LINK_NAMES)}")
-    for name in links:
-        if name not in LINK_BY_NAME:
-            raise PlanError(
-                f"{source}: unknown link '{name}' (known: {', '.join(LINK_NAMES)})"
-                + _suggest(name, LINK_NAMES)
-            )
+    _check_known(links, LINK_NAMES, "link", source)
     motions = {}
     for info in LINKS:
         if info.name not in links:
@@ -126,12 +123,7 @@ def _motion_from_dict(entry: Any, info: LinkInfo, where: str) -> LinkMotion:
         raise PlanError(f"{here}: expected an object of fields, got {json.dumps(entry)}")
     fields = _field_names(info)
     names = [f for _, f, _ in fields]
-    for key in entry:
-        if key not in names:
-            raise PlanError(
-                f"{here}: unknown field '{key}' (allowed: {', '.join(names)})"
-                + _suggest(key, names)
-            )
+    _check_known(entry, names, "field", here)
     values: dict[str, float] = {}
     for attr, fname, required in fields:
         if fname not in entry or (not required and entry[fname] is None):
