@@ -91,3 +91,18 @@ def test_dask_workers_give_the_serial_numbers_and_the_knee(tmp_path):
     assert (tmp_path / "sweep.png").exists()
     knee = json.loads((tmp_path / "knee.json").read_text())[0]["knee_slope_percent"]
     assert 55.0 < knee < 59.0  # Fig. 4: ~55 %; paper-fit is fitted to it (with 65 kN)
+
+
+def test_an_existing_scheduler_runs_the_same_sweep():
+    import logging
+
+    from dask.distributed import LocalCluster
+
+    axes = [sw.parse_axis("slope_percent", "55")]
+    params, plan = load_parameters("paper-fit"), load_plan("paper")
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None,
+                      silence_logs=logging.WARNING) as cluster:
+        remote = sw.run_sweep(axes, params, plan, out_dir=None, duration=0.3,
+                              scheduler=cluster.scheduler_address)
+    local = sw.run_sweep(axes, params, plan, out_dir=None, duration=0.3, workers=1)
+    assert remote.table["rope_tension_max_kN"][0] == local.table["rope_tension_max_kN"][0]
