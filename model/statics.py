@@ -179,6 +179,28 @@ def _newton(g: ca.Function, guess: np.ndarray, what: str) -> np.ndarray:
                            f"{np.max(np.abs(r)):.3g} N)")
 
 
+def no_slip_pretension(model: HarvesterModel, params: ParameterSet, u0: np.ndarray,
+                       tol_N: float = 10.0) -> float:
+    """Smallest pre-tension [N] at which no wheel slips when parked (bisection)."""
+    def slips(s_kN: float) -> bool:
+        init = initial_state(model, params.replace(pretension_kN=s_kN), u0)
+        return bool(np.max(init.friction_use) > 1.0)
+
+    # Below ~0.5 kN the rope sags metres under its own weight: start the search there.
+    lo, hi = 0.5, params["rope_breaking_force_kN"] * 0.999
+    if not slips(lo):
+        return lo * 1e3
+    if slips(hi):
+        return float("inf")
+    while (hi - lo) * 1e3 > tol_N:
+        mid = 0.5 * (lo + hi)
+        if slips(mid):
+            lo = mid
+        else:
+            hi = mid
+    return hi * 1e3
+
+
 def static_need(model: HarvesterModel, params: ParameterSet, u0: np.ndarray,
                 slope_percent: float | None = None) -> float:
     """Rope tension [N] the parked machine needs with every wheel at its friction limit.
@@ -214,4 +236,4 @@ def knee_slope(model: HarvesterModel, params: ParameterSet, u0: np.ndarray,
 
 
 __all__ = ["KEYS", "EquilibriumError", "InitialState", "initial_state", "knee_slope",
-           "static_need"]
+           "no_slip_pretension", "static_need"]

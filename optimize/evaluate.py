@@ -1,0 +1,246 @@
+"""Simulation of a candidate (pre-tension, link timing) and its exact gradients.
+
+The crane's link motion is computed inside the compiled step from the decision
+variables (the smoothed Ruckig trapezoids of ``profiles.py``), so one reverse sweep of
+CasADi's adjoint of the compiled block, block by block backwards from the end, gives the
+gradient of any function of the outputs with respect to every timing variable: reverse
+mode through the whole horizon, with states stored only at block starts (two-level
+checkpointing). The pre-tension acts through the initial equilibrium; its sensitivity
+(34 coordinates and the rope's rest length against one number) is a central difference
+of the statics, the rest AD.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cache
+
+import casadi as ca
+import numpy as np
+
+from model.coordinates import INDEX, NQ
+from model.harvester import INTERNAL_KEYS, HarvesterModel
+from model.integrate import BLOCK
+from model.parameters import KEYS, ParameterSet
+from model.rk import RK4, rk_step
+from model.simulation import compiled_integrator
+from model.statics import InitialState, initial_state
+from trajectories import LINK_NAMES
+
+from .profiles import SMOOTHING_WIDTH, link_motion_expr
+
+NLP_DT = 5e-4  # [s] step inside the optimiser; the result is re-simulated at 0.1 ms
+BETA_KN = 50.0  # [1/kN] sharpness of the smooth max/min (gap <= ln(n) / beta)
+NPL = 6  # per link: start time, speed, acceleration, braking, start, end (SI)
+
+
+@dataclass(frozen=True, eq=False)
+class OptBlocks:
+    """Compiled forward block and its adjoint, with the link motion computed inside."""
+
+    forward: ca.Function  # (x0, T[1x3B], P[24], k, h) -> (X[80xB], Y[ny x B])
+    reverse: ca.Function
+    steps: int
+
+
+@cache
+def opt_blocks(width: float = SMOOTHING_WIDTH, steps: int = BLOCK) -> OptBlocks:
+    """Build (or load from the disk cache) the optimiser's blocks."""
+    from model.compiled import compile_function
+
+    model, _ = compiled_integrator()
+    rhs, outputs, prescribed = model.dynamics.rhs, model.outputs, model.prescribed
+    step = rk_step(rhs, RK4)
+    nx, nk = rhs.sparsity_in(0).numel(), rhs.sparsity_in(2).numel()
+    npar = outputs.sparsity_in(2).numel()
+    ns = len(RK4.nodes)
+    xs, Ts, Ps, ks, hs = (ca.SX.sym("x", nx), ca.SX.sym("T", 1, ns), ca.SX.sym("P", NPL * 4),
+                          ca.SX.sym("k", nk), ca.SX.sym("h"))
+    cols = []
+    for j in range(ns):
+        parts = [[], [], []]
+        for i in range(4):
+            t0, v, a, b, s0, s1 = (Ps[NPL * i + m] for m in range(NPL))
+            q, qd, qdd = _motion(Ts[0, j], s0, s1, t0, v, a, b, width)
+            for lst, val in zip(parts, (q, qd, qdd), strict=True):
+                lst.append(val)
+        cols.append(ca.vertcat(*parts[0], *parts[1], *parts[2]))
+    U = ca.horzcat(*cols)
+    Up = ca.horzcat(*(prescribed(U[:, j], ks[:npar]) for j in range(ns)))
+    x1 = step(xs, Up, ks, hs)
+    y1 = outputs(x1, U[:, ns - 1], ks[:npar])
+    full = ca.Function("opt_step", [xs, Ts, Ps, ks, hs], [x1, y1], {"cse": True})
+    x0, T, P, k, h = (ca.MX.sym("x0", nx), ca.MX.sym("T", 1, ns * steps), ca.MX.sym("P", NPL * 4),
+                      ca.MX.sym("k", nk), ca.MX.sym("h"))
+    X, Y = full.mapaccum("steps", steps)(x0, T, ca.repmat(P, 1, steps), ca.repmat(k, 1, steps),
+                                         ca.repmat(h, 1, steps))
+    fwd = ca.Function(f"opt_block{steps}", [x0, T, P, k, h], [X, Y])
+    rev = fwd.reverse(1)
+    fwd_c, _ = compile_function(fwd)
+    rev_c, _ = compile_function(rev)
+    return OptBlocks(fwd_c, rev_c, steps)
+
+
+def _motion(t, s0, s1, t0, v, a, b, width):
+    """``link_motion_expr`` with a symbolic start and end (a link may not move)."""
+    distance = ca.fabs(s1 - s0)
+    sign = ca.sign(s1 - s0)
+    q, qd, qdd = link_motion_expr(t, 0.0, 1.0, t0, v, a, b, width, distance=distance)
+    return s0 + sign * q, sign * qd, sign * qdd
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """Pre-tension [N] and per-link (start time [s], speed, acceleration, braking) in SI."""
+
+    pretension: float
+    timing: dict[str, tuple[float, float, float, float]]
+
+
+@dataclass
+class Run:
+    """One simulated candidate: block start states, outputs, measures."""
+
+    init: InitialState
+    k: np.ndarray
+    P: np.ndarray
+    X: np.ndarray  # (n + 1, nx)
+    Y: np.ndarray  # (n, ny)
+    measures: dict[str, float]
+
+
+class Evaluator:
+    """Measures of a candidate and their gradients (``MEASURES``)."""
+
+    MEASURES = ("peak_kN", "slide_mm", "min_wheel_load_kN")
+
+    def __init__(self, params: ParameterSet, links: dict, duration: float, u0: np.ndarray,
+                 dt: float = NLP_DT, width: float = SMOOTHING_WIDTH) -> None:
+        self.model: HarvesterModel = compiled_integrator()[0]
+        self.blocks = opt_blocks(width)
+        self.params, self.links, self.u0 = params, links, u0
+        self.dt = dt
+        self.n = round(duration / dt)
+        self.i_tension = self.model.output_names.index("rope_tension_N")
+        self.i_rest = len(KEYS) + INTERNAL_KEYS.index("rope_rest_length_m")
+        k_ty, k_gr = params.si("tyre_stiffness_y_N_m"), params.si("soil_stiffness_N_m")
+        self.k_radial = k_ty * k_gr / (k_ty + k_gr)
+        self.wheel_y = [INDEX[f"wheel{k + 1}_y"] for k in range(6)]
+
+    # --- forward
+    def P(self, cand: Candidate) -> np.ndarray:
+        rows = []
+        for name in LINK_NAMES:
+            lim = self.links[name]
+            rows += [*cand.timing[name], lim.start, lim.end]
+        return np.array(rows, dtype=float)
+
+    def initial(self, pretension: float) -> InitialState:
+        return initial_state(self.model, self.params.replace(pretension_kN=pretension / 1e3),
+                             self.u0)
+
+    def run(self, cand: Candidate) -> Run:
+        init = self.initial(cand.pretension)
+        k = self.model.dynamics.constants(init.p)
+        P = self.P(cand)
+        B, h = self.blocks.steps, self.dt
+        nb = -(-self.n // B)
+        X = np.empty((nb * B + 1, init.x0.size))
+        X[0] = init.x0
+        Y = np.empty((nb * B, self.model.outputs.sparsity_out(0).numel()))
+        nodes = np.asarray(RK4.nodes)
+        x = init.x0
+        for b in range(nb):
+            T = ((b * B + np.arange(B)[:, None] + nodes[None, :]) * h).reshape(1, -1)
+            Xb, Yb = self.blocks.forward(x, T, P, k, h)
+            Xb, Yb = np.asarray(Xb), np.asarray(Yb)
+            X[b * B + 1 : (b + 1) * B + 1] = Xb.T
+            Y[b * B : (b + 1) * B] = Yb.T
+            x = Xb[:, -1]
+        X, Y = X[: self.n + 1], Y[: self.n]
+        return Run(init, k, P, X, Y, self._measures(init, X, Y))
+
+    def _measures(self, init: InitialState, X: np.ndarray, Y: np.ndarray) -> dict[str, float]:
+        s = Y[:, self.i_tension] / 1e3
+        loads = -X[1:, self.wheel_y] * self.k_radial / 1e3  # < 0 once a wheel lifts off
+        return {
+            "peak_kN": _lse(s),
+            "slide_mm": (init.slide + X[-1, INDEX["body_x"]] - X[0, INDEX["body_x"]]) * 1e3,
+            "min_wheel_load_kN": -_lse(-loads.ravel()),
+            "true_peak_kN": float(s.max()),
+            "true_min_wheel_load_kN": float(loads.min()),
+            "min_tension_kN": float(s.min()),
+        }
+
+    # --- gradients
+    def seeds(self, run: Run, measure: str) -> tuple[np.ndarray, np.ndarray]:
+        """d(measure)/dX and d(measure)/dY (same shapes as run.X and run.Y)."""
+        aX, aY = np.zeros_like(run.X), np.zeros_like(run.Y)
+        if measure == "peak_kN":
+            s = run.Y[:, self.i_tension] / 1e3
+            aY[:, self.i_tension] = _softmax(s) / 1e3
+        elif measure == "slide_mm":
+            aX[-1, INDEX["body_x"]] += 1e3
+            aX[0, INDEX["body_x"]] -= 1e3
+        elif measure == "min_wheel_load_kN":
+            loads = -run.X[1:, self.wheel_y] * self.k_radial / 1e3
+            w = _softmax(-loads.ravel()).reshape(loads.shape)
+            aX[1:, self.wheel_y] = w * (-self.k_radial / 1e3)
+        else:
+            raise KeyError(measure)
+        return aX, aY
+
+    def reverse(self, run: Run, aX: np.ndarray, aY: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Adjoint sweep: gradients w.r.t. (x0, P, k)."""
+        B, h = self.blocks.steps, self.dt
+        nb = -(-self.n // B)
+        nx = run.X.shape[1]
+        aXp = np.zeros((nb * B + 1, nx))
+        aXp[: self.n + 1] = aX
+        aYp = np.zeros((nb * B, aY.shape[1]))
+        aYp[: self.n] = aY
+        nodes = np.asarray(RK4.nodes)
+        starts = run.X[:: B][:nb]  # state at each block start (X[b * B])
+        carry = np.zeros(nx)
+        gP = np.zeros_like(run.P)
+        gk = np.zeros_like(run.k)
+        empty_X, empty_Y = ca.DM(ca.Sparsity(nx, B)), ca.DM(ca.Sparsity(aY.shape[1], B))
+        for b in reversed(range(nb)):
+            T = ((b * B + np.arange(B)[:, None] + nodes[None, :]) * h).reshape(1, -1)
+            sX = aXp[b * B + 1 : (b + 1) * B + 1].T.copy()
+            sX[:, -1] += carry
+            out = self.blocks.reverse(starts[b], T, run.P, run.k, h, empty_X, empty_Y, sX,
+                                      aYp[b * B : (b + 1) * B].T)
+            carry = np.asarray(out[0]).ravel()
+            gP += np.asarray(out[2]).ravel()
+            gk += np.asarray(out[3]).ravel()
+        return carry + aXp[0], gP, gk
+
+    def gradient(self, cand: Candidate, run: Run, measure: str,
+                 with_pretension: bool = True) -> tuple[float, np.ndarray]:
+        """(d measure / d pretension [per N], d measure / d P)."""
+        gx0, gP, gk = self.reverse(run, *self.seeds(run, measure))
+        if not with_pretension:
+            return 0.0, gP
+        d = max(1.0, 1e-4 * cand.pretension)
+        lo, hi = self.initial(cand.pretension - d), self.initial(cand.pretension + d)
+        dx0 = (hi.x0 - lo.x0) / (2 * d)
+        dL = (hi.rope_rest_length - lo.rope_rest_length) / (2 * d)
+        g = float(gx0 @ dx0 + gk[self.i_rest] * dL)
+        if measure == "slide_mm":
+            g += (hi.slide - lo.slide) / (2 * d) * 1e3
+        return g, gP
+
+
+def _lse(x: np.ndarray) -> float:
+    m = float(np.max(x))
+    return m + math.log(np.sum(np.exp(BETA_KN * (x - m)))) / BETA_KN
+
+
+def _softmax(x: np.ndarray) -> np.ndarray:
+    e = np.exp(BETA_KN * (x - np.max(x)))
+    return e / e.sum()
+
+
+__all__ = ["NQ", "Candidate", "Evaluator", "opt_blocks"]
