@@ -10,9 +10,10 @@ same limits, so Ruckig reproduces the same phases (tested).
 Inside the optimiser the link acceleration is smoothed by a triangular moving average of
 base ``width`` seconds (default 5 ms, ≫ the step): sampled at the RK4 stage times, a step
 in acceleration would otherwise make the simulation piecewise constant in the phase times
-and their gradient meaningless (a single box leaves kinks where samples meet its edges). Positions and speeds stay those of the trapezoid outside
-``width / 2`` of each corner, and the end point is exact; the re-simulation of the
-exported (unsmoothed) plan checks the effect.
+and their gradient meaningless (a single box leaves kinks where samples meet its edges).
+Positions and speeds stay those of the trapezoid outside ``width / 2`` of each corner,
+and the end point is exact; the re-simulation of the exported (unsmoothed) plan checks
+the effect.
 """
 
 from __future__ import annotations
