@@ -346,6 +346,41 @@ def envelope(config: str | None, plan_name: str, required_rope_factor: float,
     click.echo(f"wrote {out_dir}/")
 
 
+@cli.command()
+@click.option("--site", "site_file", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, metavar="SITE.toml",
+              help="Site file (machine, anchor, rope, requirements, task); default: the "
+                   "paper's baseline site.")
+@CONFIG_OPTION
+@click.option("--pretension-only", is_flag=True, help="Keep the baseline timing.")
+@click.option("--timing-only", is_flag=True, help="Keep the site's pre-tension.")
+@click.option("--max-iter", type=click.IntRange(min=1), default=40, show_default=True,
+              metavar="N", help="IPOPT iteration limit.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("out/optimize"), show_default=True, metavar="DIR",
+              help="Folder for optimum.json, plan.json, plan.csv and the plots.")
+@click.option("--no-plots", is_flag=True, help="Skip the before/after plots.")
+def optimize(site_file: Path | None, config: str | None, pretension_only: bool,
+             timing_only: bool, max_iter: int, out_dir: Path, no_plots: bool) -> None:
+    """Pre-tension and link timing with the lowest peak rope tension within the margins.
+
+    Writes DIR/optimum.json (pre-tension, peak before and after, margins achieved and
+    required, per-link timings, solver report, inputs, version), DIR/plan.json (loadable
+    by `anchorsim simulate --plan`), DIR/plan.csv (controller set-points) and plots. An
+    infeasible site gets a diagnosis and exit code 3.
+    """
+    from optimize import load_site
+
+    from .optimization import run_optimization
+
+    if pretension_only and timing_only:
+        raise click.UsageError("give at most one of --pretension-only and --timing-only")
+    mode = "pretension" if pretension_only else ("timing" if timing_only else "both")
+    site = load_site(site_file, base=config)
+    run_optimization(site, mode, out_dir, plots=not no_plots, max_iter=max_iter,
+                     echo=click.echo)
+
+
 def format_phase_table(motion: MotionPlan) -> str:
     """Resolved phases per link, with Tab. 2's printed values beside them."""
     from trajectories.reference import TAB2_PRINTED

@@ -113,7 +113,8 @@ def initial_state(model: HarvesterModel, params: ParameterSet, u0: np.ndarray) -
             wx, wz = qs[INDEX[f"wheel{k + 1}_x"]], qs[INDEX[f"wheel{k + 1}_z"]]
             if slipping[k]:
                 limit_k = params["wheel_friction"] * normal_s[k]
-                f_x = sign_x[k] * ca.sqrt(ca.fmax(limit_k**2 - (kz * wz) ** 2, 0))
+                # (+1 N^2 keeps the root differentiable where a wheel lifts off, N -> 0)
+                f_x = sign_x[k] * ca.sqrt(ca.fmax(limit_k**2 - (kz * wz) ** 2, 0) + 1.0)
                 slips += [wx - f_x / kx, ca.SX(0)]
             else:
                 slips += [ca.SX(0), ca.SX(0)]

@@ -13,8 +13,10 @@ TOML, every name carrying its unit::
     rope_safety_factor = 2        # [n_r]
     anchor_safety_factor = 2      # [n_at]
     slide_tolerance_mm = 10
-    min_wheel_load_kN = 0.5
+    min_wheel_load_kN = 0.5       # every wheel keeps at least this load ...
+    allow_wheel_lift_off = false  # ... unless lift-off is accepted
     [winch]
+    pretension_kN = 10            # the baseline's, where the search starts
     pretension_min_kN = 5
     pretension_max_kN = 40
     [task]
@@ -99,6 +101,7 @@ class Site:
     anchor_safety_factor: float = 2.0
     slide_tolerance_mm: float = 10.0
     min_wheel_load_kN: float = 0.5
+    allow_wheel_lift_off: bool = False
     rules: tuple[Rule, ...] = field(default_factory=tuple)
     anchor_capacity_source: str = "parameter set"
     name: str = "baseline"
@@ -136,9 +139,10 @@ def anchor_capacity_kN(species: str, diameter_m: float, height_m: float,
     return s["c_reg_N_m_kg"] * stem / attachment_height_m / 1e3
 
 
-def baseline_site(base: str = "paper") -> Site:
+def baseline_site(base: str = "paper", **requirements: Any) -> Site:
     """The paper's baseline: Tab. 1-2, margins 2 and 2, pre-tension 1-40 kN."""
-    return site_from_mapping({"base": base}, source=f"baseline ({base})")
+    return site_from_mapping({"base": base, "requirements": requirements},
+                             source=f"baseline ({base})")
 
 
 def load_site(path: str | Path | None, base: str | None = None) -> Site:
@@ -202,9 +206,16 @@ def site_from_mapping(data: dict[str, Any], source: str) -> Site:
 
     req = data.get("requirements", {})
     _only(req, ("rope_safety_factor", "anchor_safety_factor", "slide_tolerance_mm",
-                "min_wheel_load_kN"), f"{source} [requirements]")
+                "min_wheel_load_kN", "allow_wheel_lift_off"), f"{source} [requirements]")
+    lift = req.get("allow_wheel_lift_off", False)
+    if not isinstance(lift, bool):
+        raise ParameterError(f"{source} [requirements] allow_wheel_lift_off: true or false")
     winch = data.get("winch", {})
-    _only(winch, ("pretension_min_kN", "pretension_max_kN"), f"{source} [winch]")
+    _only(winch, ("pretension_kN", "pretension_min_kN", "pretension_max_kN"),
+          f"{source} [winch]")
+    if "pretension_kN" in winch:  # the baseline's pre-tension, where the search starts
+        params = params.replace(source=source, pretension_kN=_num(
+            winch["pretension_kN"], f"{source} [winch] pretension_kN"))
     lo = _num(winch.get("pretension_min_kN", 1.0), f"{source} [winch] pretension_min_kN")
     hi = _num(winch.get("pretension_max_kN", 40.0), f"{source} [winch] pretension_max_kN")
     if hi <= lo or hi >= params["rope_breaking_force_kN"]:
@@ -258,6 +269,6 @@ def site_from_mapping(data: dict[str, Any], source: str) -> Site:
                                 f"{source} slide_tolerance_mm"),
         min_wheel_load_kN=_num(req.get("min_wheel_load_kN", 0.5), f"{source} min_wheel_load_kN",
                                0.0, False),
-        rules=tuple(rules), anchor_capacity_source=capacity_source,
+        allow_wheel_lift_off=lift, rules=tuple(rules), anchor_capacity_source=capacity_source,
         name=Path(source).stem if source.endswith(".toml") else source,
     )

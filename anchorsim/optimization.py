@@ -1,0 +1,240 @@
+"""`anchorsim optimize`: run the NLP, check the exported plan, write the result folder."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from model.simulation import SimulationResult, simulate
+from optimize import InfeasibleSiteError, Optimum, Site, optimize_site
+from optimize.evaluate import BETA_KN, NLP_DT
+from optimize.profiles import SMOOTHING_WIDTH
+from trajectories import LINKS, dumps_plan, plan_to_dict, setpoints_frame
+
+from .output import atomic_output_dir, provenance
+
+
+def site_inputs(site: Site) -> dict[str, Any]:
+    """What defines the optimisation, for the result file."""
+    return {
+        "site": site.name,
+        "parameters": site.params.as_dict(),
+        "parameter_sources": dict(site.params.sources),
+        "anchor_capacity_source": site.anchor_capacity_source,
+        "links": {n: {k: v for k, v in vars(lim).items()} for n, lim in site.links.items()},
+        "cycle_time_s": site.cycle_time,
+        "pretension_range_kN": list(site.pretension_range_kN),
+        "required_rope_safety_factor": site.rope_safety_factor,
+        "required_anchor_safety_factor": site.anchor_safety_factor,
+        "slide_tolerance_mm": site.slide_tolerance_mm,
+        "min_wheel_load_kN": site.min_wheel_load_kN,
+        "allow_wheel_lift_off": site.allow_wheel_lift_off,
+        "rules": [vars(r) for r in site.rules],
+        "baseline_plan": plan_to_dict(site.baseline),
+    }
+
+
+def run_optimization(site: Site, mode: str, out_dir: Path, *, plots: bool = True,
+                     max_iter: int = 40, echo: Callable[[str], None] = print) -> dict[str, Any]:
+    """Optimise, re-simulate the exported plan at 0.1 ms, write the folder atomically."""
+    from tqdm import tqdm
+
+    from .cli import UnsafeResultError
+
+    with tqdm(desc="optimising", unit="sim", disable=None) as bar:
+
+        def progress(n: int, m: dict[str, float]) -> None:
+            bar.update(1)
+            bar.set_postfix(peak_kN=f"{m['true_peak_kN']:.2f}", slide_mm=f"{m['slide_mm']:.1f}")
+
+        try:
+            opt = optimize_site(site, mode, max_iter=max_iter, progress=progress)
+        except InfeasibleSiteError as exc:
+            record = {"status": "infeasible", "diagnosis": exc.diagnosis, "message": str(exc),
+                      "required_rope_safety_factor": site.rope_safety_factor,
+                      "required_anchor_safety_factor": site.anchor_safety_factor,
+                      "provenance": provenance(site_inputs(site))}
+            with atomic_output_dir(out_dir) as tmp:
+                (tmp / "optimum.json").write_text(json.dumps(record, indent=2, default=_json))
+            raise UnsafeResultError(f"infeasible site: {exc}") from None
+    params = site.params.replace(source="optimum", pretension_kN=opt.candidate.pretension / 1e3)
+    # Over the optimiser's horizon (the cycle time), at the model's full resolution.
+    check = simulate(params, opt.plan, dt=1e-4, duration=site.cycle_time)
+    base = simulate(site.params, opt.baseline_plan, dt=1e-4,
+                    duration=opt.baseline_plan.total_duration)
+    record = optimum_record(site, opt, check, base)
+    with atomic_output_dir(out_dir) as tmp:
+        (tmp / "optimum.json").write_text(json.dumps(record, indent=2, default=_json) + "\n")
+        (tmp / "plan.json").write_text(dumps_plan(opt.plan))
+        setpoints_frame(opt.plan, 100.0).to_csv(tmp / "plan.csv", index=False,
+                                                float_format="%.10g")
+        if plots:
+            _plots(tmp, site, opt, check, base)
+    echo(format_optimum(record))
+    echo(f"wrote {out_dir}/: optimum.json, plan.json, plan.csv" + (", plots" if plots else ""))
+    if not record["feasible"]:
+        raise UnsafeResultError("no timing and pre-tension meets every requirement: "
+                                + "; ".join(record["diagnosis"]))
+    return record
+
+
+def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
+                   base: SimulationResult) -> dict[str, Any]:
+    """optimum.json content."""
+    kf, bf = check.key_figures(), base.key_figures()
+    nlp_peak = opt.measures["true_peak_kN"]
+    links = {}
+    for info in LINKS:
+        prof = opt.plan.profiles[info.name]
+        k = 1 / info.to_si
+        m = opt.plan.links[info.name]
+        links[info.name] = {
+            "start_time_s": prof.motion.start_time, "end_time_s": prof.end_time,
+            "acceleration_s": prof.acceleration_time, "steady_s": prof.steady_time,
+            "braking_s": prof.braking_time,
+            f"max_speed_{info.unit}_s": m.max_speed * k,
+            f"max_acceleration_{info.unit}_s2": m.max_acceleration * k,
+            f"max_braking_{info.unit}_s2": m.max_braking * k,
+            f"peak_speed_{info.unit}_s": prof.peak_speed * k,
+        }
+    diagnosis = []
+    limit = opt.peak_limit_kN
+    if kf["rope_tension_max_kN"] > limit * 1.001:
+        which = "anchor" if site.params["anchor_capacity_kN"] / site.anchor_safety_factor < (
+            site.params["rope_breaking_force_kN"] / site.rope_safety_factor) else "rope"
+        if which == "anchor":
+            diagnosis.append(
+                f"anchor margin at best {kf['anchor_safety_factor_min']:.2f} < "
+                f"{site.anchor_safety_factor:g}: an anchor resisting at least "
+                f"{site.anchor_safety_factor * kf['rope_tension_max_kN']:.1f} kN, or a second "
+                "anchor, is needed")
+        else:
+            diagnosis.append(f"rope margin at best {kf['rope_safety_factor_min']:.2f} < "
+                             f"{site.rope_safety_factor:g}")
+    moved = abs(kf["initial_slide_mm"]) + abs(kf["harvester_slide_mm"])
+    if moved > site.slide_tolerance_mm * 1.01:
+        diagnosis.append(f"the harvester moves {moved:.1f} mm along the slope at best "
+                         f"(> {site.slide_tolerance_mm:g} mm)")
+    for n, link in links.items():
+        if link["end_time_s"] > site.cycle_time * (1 + 1e-6):
+            diagnosis.append(f"{n} reaches its target only at {link['end_time_s']:.2f} s "
+                             f"(cycle time {site.cycle_time:g} s)")
+    if not site.allow_wheel_lift_off and kf["min_wheel_load_kN"] < site.min_wheel_load_kN:
+        diagnosis.append(f"a wheel unloads to {kf['min_wheel_load_kN']:.1f} kN "
+                         f"(< {site.min_wheel_load_kN:g} kN): the task's poses or speeds lift "
+                         "it; accept lift-off or change the task")
+    return {
+        "status": "optimal" if opt.success and not diagnosis else "infeasible",
+        "feasible": not diagnosis,
+        "diagnosis": diagnosis,
+        "mode": opt.mode,
+        "pretension_kN": opt.candidate.pretension / 1e3,
+        "peak_rope_tension_kN": kf["rope_tension_max_kN"],
+        "baseline_peak_rope_tension_kN": bf["rope_tension_max_kN"],
+        "peak_allowed_kN": limit,
+        "rope_safety_factor": kf["rope_safety_factor_min"],
+        "anchor_safety_factor": kf["anchor_safety_factor_min"],
+        "required_rope_safety_factor": site.rope_safety_factor,
+        "required_anchor_safety_factor": site.anchor_safety_factor,
+        "harvester_slide_mm": kf["harvester_slide_mm"],
+        "initial_slide_mm": kf["initial_slide_mm"],
+        "min_wheel_load_kN": kf["min_wheel_load_kN"],
+        "baseline": {k: bf[k] for k in ("rope_tension_max_kN", "rope_safety_factor_min",
+                                        "anchor_safety_factor_min", "harvester_slide_mm",
+                                        "min_wheel_load_kN")},
+        "links": links,
+        "solver": {
+            "ipopt_status": opt.status, "success": opt.success, "iterations": opt.iterations,
+            "wall_time_s": opt.wall_time_s, "simulations": opt.simulations,
+            "gradient_sweeps": opt.gradients, "active_constraints": opt.active,
+            "variables": dict(zip(opt.names, map(float, opt.z), strict=True)),
+        },
+        "reproduction": {
+            "nlp_peak_kN": nlp_peak,
+            "resimulated_peak_kN": kf["rope_tension_max_kN"],
+            "relative_difference": (kf["rope_tension_max_kN"] - nlp_peak) / nlp_peak,
+            "nlp_time_step_s": NLP_DT, "resimulation_time_step_s": 1e-4,
+            "acceleration_smoothing_s": SMOOTHING_WIDTH,
+            "smooth_max_gap_kN": opt.measures["peak_kN"] - nlp_peak,
+            "smooth_max_sharpness_per_kN": BETA_KN,
+        },
+        "provenance": provenance(site_inputs(site)),
+    }
+
+
+def format_optimum(r: dict[str, Any]) -> str:
+    """What a user reads first."""
+    s = r["solver"]
+    lines = [
+        f"status: {r['status']} ({s['ipopt_status']}, {s['iterations']} iterations, "
+        f"{s['simulations']} simulations, {s['wall_time_s']:.0f} s)",
+        f"pre-tension {r['pretension_kN']:.2f} kN; peak rope tension "
+        f"{r['peak_rope_tension_kN']:.2f} kN (baseline {r['baseline_peak_rope_tension_kN']:.2f} "
+        f"kN, allowed {r['peak_allowed_kN']:.2f} kN)",
+        f"margins: rope {r['rope_safety_factor']:.2f} (required "
+        f"{r['required_rope_safety_factor']:g}), anchor {r['anchor_safety_factor']:.2f} "
+        f"(required {r['required_anchor_safety_factor']:g}); slide "
+        f"{r['harvester_slide_mm']:.1f} mm (+{r['initial_slide_mm']:.1f} mm settling when "
+        f"parked); smallest wheel load {r['min_wheel_load_kN']:.1f} kN",
+        "active: " + (", ".join(s["active_constraints"]) or "none"),
+        f"exported plan re-simulated at 0.1 ms: peak {r['reproduction']['resimulated_peak_kN']:.3f}"
+        f" kN vs {r['reproduction']['nlp_peak_kN']:.3f} kN in the optimiser "
+        f"({r['reproduction']['relative_difference']:+.2%})",
+    ]
+    for n, link in r["links"].items():
+        lines.append(f"  {n:<10} start {link['start_time_s']:6.3f} s  end {link['end_time_s']:6.3f}"
+                     f" s  accel {link['acceleration_s']:.3f}  steady {link['steady_s']:.3f}  "
+                     f"brake {link['braking_s']:.3f} s")
+    lines += [f"  ! {d}" for d in r["diagnosis"]]
+    return "\n".join(lines)
+
+
+def _plots(folder: Path, site: Site, opt: Optimum, check: SimulationResult,
+           base: SimulationResult) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 4.5), constrained_layout=True)
+    ax.plot(base.time, base.rope_tension / 1e3, label="baseline", lw=1.1)
+    ax.plot(check.time, check.rope_tension / 1e3, label="optimum", lw=1.4)
+    ax.axhline(opt.peak_limit_kN, color="C3", ls="--", label="allowed by the margins")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("rope tension [kN]")
+    ax.set_title("Rope tension before and after optimisation")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.savefig(folder / "rope_tension_before_after.png", dpi=110)
+    plt.close(fig)
+    t = np.linspace(0, max(site.cycle_time, opt.plan.total_duration), 2000)
+    sb, so = opt.baseline_plan.sample(t), opt.plan.sample(t)
+    fig, axs = plt.subplots(2, 4, figsize=(15, 6), sharex=True, constrained_layout=True)
+    for j, info in enumerate(LINKS):
+        k = 1 / info.to_si
+        axs[0, j].plot(t, sb.q[:, j] * k, label="baseline")
+        axs[0, j].plot(t, so.q[:, j] * k, label="optimum")
+        axs[1, j].plot(t, sb.qd[:, j] * k)
+        axs[1, j].plot(t, so.qd[:, j] * k)
+        axs[0, j].set_title(info.name)
+        axs[0, j].set_ylabel(f"q [{info.unit}]")
+        axs[1, j].set_ylabel(f"speed [{info.unit}/s]")
+        axs[1, j].set_xlabel("time [s]")
+        for a in axs[:, j]:
+            a.grid(alpha=0.3)
+    axs[0, 0].legend()
+    fig.savefig(folder / "link_profiles_before_after.png", dpi=110)
+    plt.close(fig)
+
+
+def _json(o: Any) -> Any:
+    if isinstance(o, float) and not math.isfinite(o):
+        return str(o)
+    if hasattr(o, "item"):
+        return o.item()
+    return str(o)

@@ -1,0 +1,406 @@
+"""The nonlinear program: pre-tension and link timing for the lowest peak rope tension.
+
+Decision variables (boundary units, so that IPOPT sees numbers of order 1-100): the
+pre-tension [kN] and, per moving link, its start time [s], steady speed, acceleration and
+braking limits (within the machine's). Objective: the peak rope tension over the
+operation as a smooth maximum (log-sum-exp, sharpness ``BETA_KN``; its gap to the true
+maximum is reported). Constraints: the peak below what the rope and anchor margins allow
+(eqn. 17-18), the harvester's movement along the slope within the tolerance, every wheel
+loaded (a smooth minimum of the wheel loads, negative once one lifts off), every link at
+its target by the cycle time, and the ordering rules. IPOPT with exact gradients
+(``evaluate.py``) and a limited-memory Hessian.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from model.simulation import plan_inputs
+from model.statics import static_need
+from trajectories import LINK_BY_NAME, LINK_NAMES, LinkMotion, MotionPlan
+
+from .evaluate import BETA_KN, Candidate, Evaluator, Run
+from .profiles import phases
+from .site import Site
+
+
+class InfeasibleSiteError(RuntimeError):
+    """No pre-tension and timing meets the requirements; the message says why."""
+
+    def __init__(self, message: str, diagnosis: dict[str, Any]) -> None:
+        super().__init__(message)
+        self.diagnosis = diagnosis
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Which variables are free, their bounds and start values (boundary units)."""
+
+    names: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    start: np.ndarray
+    moving: tuple[str, ...]
+    free_pretension: bool
+    free_timing: bool
+    fixed: Candidate
+
+
+def layout(site: Site, mode: str) -> Layout:
+    """Decision variables for ``mode`` = 'both', 'pretension' or 'timing'."""
+    base = site.baseline
+    pre = site.params["pretension_kN"]
+    lo_s, hi_s = site.pretension_range_kN
+    names, lower, upper, start = [], [], [], []
+    free_s = mode in ("both", "pretension")
+    free_t = mode in ("both", "timing")
+    if free_s:
+        names.append("pretension_kN")
+        lower.append(lo_s)
+        upper.append(hi_s)
+        start.append(min(max(pre, lo_s), hi_s))
+    moving = tuple(n for n in LINK_NAMES if site.links[n].end != site.links[n].start)
+    timing = {}
+    for n in LINK_NAMES:
+        lim, info, m = site.links[n], LINK_BY_NAME[n], base.links[n]
+        k = info.to_si
+        t = (m.start_time, min(m.max_speed, lim.max_speed),
+             min(m.max_acceleration, lim.max_acceleration), min(m.max_braking, lim.max_braking))
+        timing[n] = t
+        if free_t and n in moving:
+            u = info.unit
+            names += [f"{n}.start_time_s", f"{n}.max_speed_{u}_s",
+                      f"{n}.max_acceleration_{u}_s2", f"{n}.max_braking_{u}_s2"]
+            lower += [0.0, 0.1 * lim.max_speed / k, 0.1 * lim.max_acceleration / k,
+                      0.1 * lim.max_braking / k]
+            upper += [site.cycle_time, lim.max_speed / k, lim.max_acceleration / k,
+                      lim.max_braking / k]
+            start += [t[0], t[1] / k, t[2] / k, t[3] / k]
+    return Layout(tuple(names), np.array(lower), np.array(upper), np.array(start), moving,
+                  free_s, free_t, Candidate(pre * 1e3, timing))
+
+
+def candidate(lay: Layout, z: np.ndarray) -> Candidate:
+    """Decision vector -> candidate (SI)."""
+    z = np.asarray(z, dtype=float).ravel()
+    i = 0
+    pre = lay.fixed.pretension
+    if lay.free_pretension:
+        pre = z[0] * 1e3
+        i = 1
+    timing = dict(lay.fixed.timing)
+    if lay.free_timing:
+        for n in lay.moving:
+            k = LINK_BY_NAME[n].to_si
+            timing[n] = (z[i], z[i + 1] * k, z[i + 2] * k, z[i + 3] * k)
+            i += 4
+    return Candidate(pre, timing)
+
+
+class _Simulation(ca.Callback):
+    """[peak_kN, slide_mm, min_wheel_load_kN] of z, with an exact Jacobian."""
+
+    def __init__(self, ev: Evaluator, lay: Layout, counter: dict[str, int],
+                 progress: Any = None) -> None:
+        ca.Callback.__init__(self)
+        self.ev, self.lay, self.counter, self.progress = ev, lay, counter, progress
+        self._cache: tuple[np.ndarray, Run] | None = None
+        self.construct("simulation", {"enable_fd": False})
+
+    def get_n_in(self) -> int:
+        return 1
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(len(self.lay.names), 1)
+
+    def get_sparsity_out(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(3, 1)
+
+    def run(self, z: np.ndarray) -> Run:
+        z = np.asarray(z, dtype=float).ravel()
+        if self._cache is None or not np.array_equal(self._cache[0], z):
+            self.counter["simulations"] += 1
+            self._cache = (z.copy(), self.ev.run(candidate(self.lay, z)))
+            if self.progress is not None:
+                self.progress(self.counter["simulations"], self._cache[1].measures)
+        return self._cache[1]
+
+    def eval(self, arg: list) -> list:
+        m = self.run(arg[0]).measures
+        return [ca.DM([m["peak_kN"], m["slide_mm"], m["min_wheel_load_kN"]])]
+
+    def has_jacobian(self) -> bool:
+        return True
+
+    def get_jacobian(self, name: str, inames: list, onames: list, opts: dict) -> ca.Function:
+        self._jac = _SimulationJacobian(name, self)
+        return self._jac
+
+
+class _SimulationJacobian(ca.Callback):
+    def __init__(self, name: str, sim: _Simulation) -> None:
+        ca.Callback.__init__(self)
+        self.sim = sim
+        self._cache: tuple[np.ndarray, np.ndarray] | None = None
+        self.construct(name, {})
+
+    def get_n_in(self) -> int:
+        return 2
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(len(self.sim.lay.names), 1) if i == 0 else ca.Sparsity(3, 1)
+
+    def get_sparsity_out(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(3, len(self.sim.lay.names))
+
+    def eval(self, arg: list) -> list:
+        z = np.asarray(arg[0], dtype=float).ravel()
+        # IPOPT asks for the objective's gradient and the constraints' Jacobian at the same
+        # point; both come from this one Jacobian: compute it once per point.
+        if self._cache is None or not np.array_equal(self._cache[0], z):
+            self._cache = (z.copy(), self._jacobian(z))
+        return [ca.DM(self._cache[1])]
+
+    def _jacobian(self, z: np.ndarray) -> np.ndarray:
+        lay, ev = self.sim.lay, self.sim.ev
+        run = self.sim.run(z)
+        cand = candidate(lay, z)
+        jac = np.zeros((3, len(lay.names)))
+        for r, measure in enumerate(Evaluator.MEASURES):
+            self.sim.counter["gradients"] += 1
+            g_s, g_p = ev.gradient(cand, run, measure, with_pretension=lay.free_pretension)
+            c = 0
+            if lay.free_pretension:
+                jac[r, 0] = g_s * 1e3  # per kN
+                c = 1
+            if lay.free_timing:
+                for n in lay.moving:
+                    i = LINK_NAMES.index(n) * 6
+                    k = LINK_BY_NAME[n].to_si
+                    jac[r, c : c + 4] = g_p[i : i + 4] * np.array([1.0, k, k, k])
+                    c += 4
+        return jac
+
+
+def _analytic_constraints(site: Site, lay: Layout, z: ca.MX) -> tuple[list, list, list, list]:
+    """End times within the cycle and the ordering rules, as MX of z."""
+    exprs, lo, hi, names = [], [], [], []
+    starts, ends = {}, {}
+    i = 1 if lay.free_pretension else 0
+    for n in LINK_NAMES:
+        lim = site.links[n]
+        d = abs(lim.end - lim.start)
+        k = LINK_BY_NAME[n].to_si
+        if lay.free_timing and n in lay.moving:
+            t0, v, a, b = z[i], z[i + 1] * k, z[i + 2] * k, z[i + 3] * k
+            i += 4
+        else:
+            t0, v, a, b = lay.fixed.timing[n]
+        if d > 0:
+            _, ta, tc, tb = phases(d, v, a, b, fmin=ca.fmin) if isinstance(v, ca.MX) else phases(
+                d, v, a, b)
+            starts[n], ends[n] = t0, t0 + ta + tc + tb
+        else:
+            starts[n] = ends[n] = t0
+        if lay.free_timing and n in lay.moving:
+            exprs.append(ends[n])
+            lo.append(-np.inf)
+            hi.append(site.cycle_time)
+            names.append(f"{n} reaches its target by the cycle time")
+    for r in site.rules:
+        ref = ends[r.other] if r.after_end else starts[r.other]
+        e = starts[r.link] - ref - r.delay
+        if isinstance(e, ca.MX):
+            exprs.append(e)
+            lo.append(0.0)
+            hi.append(np.inf)
+            names.append(f"{r.link} starts after {r.other} {'ends' if r.after_end else 'starts'}")
+    return exprs, lo, hi, names
+
+
+@dataclass
+class Optimum:
+    """Result of ``optimize``."""
+
+    candidate: Candidate
+    measures: dict[str, float]
+    baseline_measures: dict[str, float]
+    success: bool
+    status: str
+    iterations: int
+    wall_time_s: float
+    simulations: int
+    gradients: int
+    active: list[str]
+    peak_limit_kN: float
+    plan: MotionPlan
+    baseline_plan: MotionPlan
+    mode: str
+    z: np.ndarray
+    names: tuple[str, ...]
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def peak_limit_kN(site: Site, cos_psi: float = 1.0) -> tuple[float, str]:
+    """Largest peak tension the margins allow [kN], and which margin sets it."""
+    rope = site.params["rope_breaking_force_kN"] / site.rope_safety_factor
+    anchor = site.params["anchor_capacity_kN"] / (site.anchor_safety_factor * cos_psi)
+    return (rope, "rope") if rope <= anchor else (anchor, "anchor")
+
+
+def check_statics(site: Site, ev: Evaluator) -> float:
+    """The peak can never fall below what holds the machine: refuse a hopeless site."""
+    need = static_need(ev.model, site.params, ev.u0) / 1e3
+    floor = max(need, site.pretension_range_kN[0])
+    limit, which = peak_limit_kN(site)
+    if floor > limit:
+        p = site.params
+        achievable_r = p["rope_breaking_force_kN"] / floor
+        achievable_a = p["anchor_capacity_kN"] / floor
+        diag = {
+            "static_rope_tension_kN": need,
+            "lowest_possible_peak_kN": floor,
+            "peak_allowed_kN": limit,
+            "limited_by": which,
+            "best_rope_safety_factor": achievable_r,
+            "best_anchor_safety_factor": achievable_a,
+            "anchor_capacity_needed_kN": site.anchor_safety_factor * floor,
+            "rope_breaking_force_needed_kN": site.rope_safety_factor * floor,
+        }
+        if which == "anchor":
+            msg = (f"anchor margin at best {achievable_a:.2f} < {site.anchor_safety_factor:g}: "
+                   f"holding the machine on this slope takes at least {floor:.1f} kN in the "
+                   f"rope whatever the pre-tension or timing, so an anchor resisting at least "
+                   f"{site.anchor_safety_factor * floor:.1f} kN (this one: "
+                   f"{p['anchor_capacity_kN']:g} kN), or a second anchor, is needed")
+        else:
+            msg = (f"rope margin at best {achievable_r:.2f} < {site.rope_safety_factor:g}: a "
+                   f"rope with a breaking force of at least "
+                   f"{site.rope_safety_factor * floor:.1f} kN is needed")
+        raise InfeasibleSiteError(msg, diag)
+    if not site.allow_wheel_lift_off:
+        end = np.array([site.links[n].end for n in LINK_NAMES] + [0.0] * 8)
+        loads = _static_wheel_loads(ev, end)
+        if loads.min() < site.min_wheel_load_kN:
+            k = int(np.argmin(loads))
+            pose = ", ".join(f"{n} {site.links[n].end / LINK_BY_NAME[n].to_si:g} "
+                             f"{LINK_BY_NAME[n].unit}" for n in LINK_NAMES)
+            raise InfeasibleSiteError(
+                f"in the task's end pose ({pose}) wheel {k + 1} carries {loads[k]:.1f} kN at "
+                f"rest (< {site.min_wheel_load_kN:g} kN): no timing keeps every wheel loaded; "
+                "accept lift-off (allow_wheel_lift_off = true) or change the task",
+                {"end_pose_wheel_loads_kN": loads.tolist(), "limited_by": "wheel lift-off"})
+    return need
+
+
+def _static_wheel_loads(ev: Evaluator, u: np.ndarray) -> np.ndarray:
+    """Wheel loads [kN] of the machine at rest in pose ``u`` (no slip)."""
+    from model.statics import initial_state
+
+    # Friction high enough that nothing slips: only the normal loads matter here.
+    p = ev.params.replace(wheel_friction=2.0)
+    init = initial_state(ev.model, p, u)
+    y = np.asarray(ev.model.outputs(init.x0, u, init.p)).ravel()
+    idx = [ev.model.output_names.index(f"wheel{k + 1}_load_N") for k in range(6)]
+    # A lifted wheel: report how far it would have to be pulled down, as a negative load.
+    comp = -init.x0[ev.wheel_y] * ev.k_radial
+    return np.minimum(y[idx], comp) / 1e3
+
+
+def optimize_site(site: Site, mode: str = "both", max_iter: int = 40,
+                  progress: Any = None) -> Optimum:
+    """Solve the NLP for ``site`` (see module docstring).
+
+    ``progress(n, measures)`` is called after each new simulation. Raises
+    ``InfeasibleSiteError`` when statics alone rule the requirements out.
+    """
+    t_start = time.perf_counter()
+    u0 = plan_inputs(site.baseline)(np.array([0.0]))[0]
+    ev = Evaluator(site.params, site.links, site.cycle_time, u0)
+    check_statics(site, ev)
+    lay = layout(site, mode)
+    counter = {"simulations": 0, "gradients": 0}
+    sim = _Simulation(ev, lay, counter, progress)
+    base_run = ev.run(lay.fixed)
+    cos_psi = _max_cos_psi(ev, base_run)
+    limit, _ = peak_limit_kN(site, cos_psi)
+    z = ca.MX.sym("z", len(lay.names))
+    y = sim(z)
+    extra_g, extra_lo, extra_hi, extra_names = _analytic_constraints(site, lay, z)
+    g = ca.vertcat(y[0], y[1], y[2], *extra_g)
+    wheel_lo = -np.inf if site.allow_wheel_lift_off else site.min_wheel_load_kN
+    lbg = [-np.inf, -site.slide_tolerance_mm, wheel_lo, *extra_lo]
+    ubg = [limit, site.slide_tolerance_mm, np.inf, *extra_hi]
+    g_names = ["peak within the margins", "slide within the tolerance",
+               "every wheel loaded", *extra_names]
+    opts = {
+        "ipopt.hessian_approximation": "limited-memory",
+        "ipopt.max_iter": max_iter,
+        "ipopt.tol": 1e-3,
+        "ipopt.acceptable_tol": 1e-2,
+        "ipopt.acceptable_iter": 3,
+        "ipopt.print_level": 0,
+        "ipopt.sb": "yes",
+        "print_time": False,
+        "error_on_fail": False,
+    }
+    solver = ca.nlpsol("anchorsim", "ipopt", {"x": z, "f": y[0], "g": g}, opts)
+    sol = solver(x0=lay.start, lbx=lay.lower, ubx=lay.upper, lbg=lbg, ubg=ubg)
+    stats = solver.stats()
+    z_opt = np.asarray(sol["x"]).ravel()
+    cand = candidate(lay, z_opt)
+    run = sim.run(z_opt)
+    gv = np.asarray(sol["g"]).ravel()
+    active = [n for n, v, lo_, hi_ in zip(g_names, gv, lbg, ubg, strict=True)
+              if abs(v - lo_) < 1e-3 * max(1, abs(lo_)) or abs(v - hi_) < 1e-3 * max(1, abs(hi_))]
+    span = lay.upper - lay.lower
+    active += [f"{n} at its {'lower' if abs(v - lo_) <= abs(v - hi_) else 'upper'} bound"
+               for n, v, lo_, hi_, s in zip(lay.names, z_opt, lay.lower, lay.upper, span,
+                                            strict=True)
+               if min(abs(v - lo_), abs(v - hi_)) < 1e-4 * s]
+    feasible = (gv[0] <= limit * (1 + 1e-3) and abs(gv[1]) <= site.slide_tolerance_mm * 1.001
+                and gv[2] >= wheel_lo - 1e-3)
+    return Optimum(
+        candidate=cand, measures=run.measures, baseline_measures=base_run.measures,
+        success=bool(stats["success"]) and feasible, status=str(stats["return_status"]),
+        iterations=int(stats["iter_count"]), wall_time_s=time.perf_counter() - t_start,
+        simulations=counter["simulations"], gradients=counter["gradients"], active=active,
+        peak_limit_kN=limit, plan=export_plan(site, cand),
+        baseline_plan=export_plan(site, lay.fixed), mode=mode, z=z_opt,
+        names=lay.names, extra={"feasible": feasible, "cos_psi_max": cos_psi},
+    )
+
+
+def _max_cos_psi(ev: Evaluator, run: Run) -> float:
+    i = ev.model.output_names.index("rope_angle_at_anchor_rad")
+    return float(np.cos(run.Y[:, i]).max())
+
+
+def export_plan(site: Site, cand: Candidate) -> MotionPlan:
+    """The candidate as a Ruckig plan: the same limits give Ruckig the same phases."""
+    links = {}
+    for n in LINK_NAMES:
+        lim = site.links[n]
+        t0, v, a, b = cand.timing[n]
+        links[n] = LinkMotion(start_time=float(t0), start=lim.start, end=lim.end,
+                              max_speed=float(v), max_acceleration=float(a),
+                              max_braking=float(b))
+    plan = MotionPlan(links=links, name="optimum",
+                      description="pre-tension and link timing optimised by anchorsim")
+    return MotionPlan(links=links, duration=max(site.cycle_time, plan.moves_end_time),
+                      name="optimum", description=plan.description)
+
+
+__all__ = ["BETA_KN", "InfeasibleSiteError", "Optimum", "layout", "math", "optimize_site"]

@@ -1,0 +1,151 @@
+"""Optimiser: its profile family is Ruckig's, its gradients are exact, its verdicts hold."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from anchorsim.cli import EXIT_UNSAFE, main
+from model.parameters import ParameterError
+from model.simulation import plan_inputs
+from optimize import anchor_capacity_kN, baseline_site, export_plan, load_site
+from optimize.evaluate import Candidate, Evaluator
+from optimize.profiles import trapezoid, trapezoid_samples
+from trajectories import LINK_NAMES, LinkMotion, compute_profile
+
+DEG = math.pi / 180
+
+
+@pytest.mark.parametrize("limits", [(10, 10, 20), (40, 10, 10), (25, 7, 3), (5, 30, 30)])
+def test_the_family_is_ruckigs_trapezoid(limits):
+    v, a, b = (x * DEG for x in limits)
+    m = LinkMotion(0.7, 10 * DEG, 70 * DEG, v, a, b)
+    tr = trapezoid(m.start_time, abs(m.end - m.start), v, a, b)
+    prof = compute_profile(m)
+    assert tr.end_time == pytest.approx(prof.end_time, abs=1e-12)
+    t = np.linspace(0, 12, 6001)
+    ours = trapezoid_samples(t, m.start, m.end, tr)
+    q, qd, qdd, _ = prof.sample(t)
+    np.testing.assert_allclose(ours[0], q, atol=1e-12)
+    np.testing.assert_allclose(ours[1], qd, atol=1e-12)
+
+
+def test_exported_plan_resolves_to_the_optimisers_phases():
+    site = baseline_site("paper-fit")
+    timing = {"column": (1.2, 25 * DEG, 8 * DEG, 6 * DEG), "boom": (0.1, 9 * DEG, 9 * DEG, 15 * DEG),
+              "handle": (3.3, 18 * DEG, 12 * DEG, 10 * DEG), "telescope": (1.5, 0.15, 0.1, 0.15)}
+    plan = export_plan(site, Candidate(12e3, timing))
+    for n in LINK_NAMES:
+        lim = site.links[n]
+        tr = trapezoid(timing[n][0], abs(lim.end - lim.start), *timing[n][1:])
+        assert plan.profiles[n].end_time == pytest.approx(tr.end_time, abs=1e-12)
+        assert plan.profiles[n].steady_time == pytest.approx(tr.steady_time, abs=1e-12)
+
+
+@pytest.fixture(scope="module")
+def short_evaluator():
+    site = baseline_site("paper-fit")
+    params = site.params.replace(slope_percent=30.0)
+    u0 = plan_inputs(site.baseline)(np.array([0.0]))[0]
+    ev = Evaluator(params, site.links, 1.5, u0)
+    timing = {n: (m.start_time, m.max_speed, m.max_acceleration, m.max_braking)
+              for n, m in site.baseline.links.items()}
+    return ev, timing
+
+
+@pytest.mark.parametrize("measure", ["peak_kN", "slide_mm", "min_wheel_load_kN"])
+def test_gradients_match_finite_differences(short_evaluator, measure):
+    ev, timing = short_evaluator
+    cand = Candidate(18e3, timing)
+    run = ev.run(cand)
+    g_s, g_p = ev.gradient(cand, run, measure)
+    for link, j in (("boom", 0), ("boom", 1), ("column", 2), ("telescope", 3)):
+        h = 1e-6 * max(1.0, abs(timing[link][j]))
+        vals = []
+        for sgn in (1, -1):
+            t = dict(timing)
+            x = list(t[link])
+            x[j] += sgn * h
+            t[link] = tuple(x)
+            vals.append(ev.run(Candidate(18e3, t)).measures[measure])
+        fd = (vals[0] - vals[1]) / (2 * h)
+        ad = g_p[LINK_NAMES.index(link) * 6 + j]
+        assert ad == pytest.approx(fd, rel=2e-3, abs=1e-6 * max(1.0, abs(fd))), (link, j)
+    d = 20.0
+    fd_s = (ev.run(Candidate(18e3 + d, timing)).measures[measure]
+            - ev.run(Candidate(18e3 - d, timing)).measures[measure]) / (2 * d)
+    assert g_s == pytest.approx(fd_s, rel=1e-2, abs=1e-9)
+
+
+def test_anchor_capacity_model():
+    # 0.4 m x 26 m spruce: stem 0.45 * pi/4 * 0.16 * 26 m3 * 800 kg/m3 = 1176 kg; 136 N m/kg.
+    assert anchor_capacity_kN("norway_spruce", 0.4, 26.0, 1.0) == pytest.approx(
+        136 * 800 * 0.45 * math.pi / 4 * 0.16 * 26 / 1e3)
+    with pytest.raises(ParameterError, match="unknown species"):
+        anchor_capacity_kN("oak", 0.4, 26.0, 1.0)
+
+
+@pytest.mark.parametrize("toml,needle", [
+    ("[winch]\npretension_min_kN = 30\npretension_max_kN = 10\n", "pretension_min_kN <"),
+    ("[anchor]\ncapacity_kN = 50\nspecies = 'norway_spruce'\n", "not both"),
+    ("[anchor]\nspecies = 'norway_spruce'\n", "needs diameter_m"),
+    ("[links.bom]\nmax_speed_deg_s = 5\n", "did you mean 'boom'"),
+    ("[requirements]\nrope_safety_facto = 3\n", "did you mean 'rope_safety_factor'"),
+    ("[[task.rule]]\nlink = 'column'\nstarts_after_end_of = 'arm'\n", "must name links"),
+])
+def test_bad_site_files(tmp_path, toml, needle):
+    p = tmp_path / "site.toml"
+    p.write_text(toml)
+    with pytest.raises(ParameterError, match=needle):
+        load_site(p)
+
+
+def test_paper_site_is_infeasible_with_the_anchor_needed(tmp_path, capsys):
+    out = tmp_path / "opt"
+    assert main(["optimize", "--out", str(out)]) == EXIT_UNSAFE
+    err = capsys.readouterr().err
+    assert "anchor margin at best 1.33 < 2" in err and "61.8 kN" in err
+    rec = json.loads((out / "optimum.json").read_text())
+    assert rec["status"] == "infeasible"
+    assert rec["diagnosis"]["anchor_capacity_needed_kN"] == pytest.approx(61.8, abs=0.1)
+
+
+SMALL_TASK = """
+base = "paper-fit"
+[site]
+slope_percent = 50
+[winch]
+pretension_kN = 20
+pretension_min_kN = 5
+pretension_max_kN = 30
+[requirements]
+slide_tolerance_mm = 10
+[task]
+cycle_time_s = 4.5
+[links.column]
+end_deg = 0
+[links.handle]
+end_deg = 60
+[links.telescope]
+end_m = 0
+"""
+
+
+def test_pretension_only_optimum_is_reproduced_by_its_exported_plan(tmp_path, capsys):
+    site_file = tmp_path / "site.toml"
+    site_file.write_text(SMALL_TASK)
+    out = tmp_path / "opt"
+    rc = main(["optimize", "--site", str(site_file), "--pretension-only", "--no-plots",
+               "--out", str(out)])
+    rec = json.loads((out / "optimum.json").read_text())
+    assert rc == 0, rec["diagnosis"]
+    assert rec["feasible"]
+    assert abs(rec["reproduction"]["relative_difference"]) < 0.01
+    assert rec["peak_rope_tension_kN"] <= rec["peak_allowed_kN"]
+    # Lower than the baseline's 20 kN, and the peak with it.
+    assert 5.0 <= rec["pretension_kN"] < 19.0
+    assert rec["peak_rope_tension_kN"] < rec["baseline_peak_rope_tension_kN"] - 1.0
+    assert rec["solver"]["iterations"] >= 1
+    plan = json.loads((out / "plan.json").read_text())
+    assert plan["links"]["boom"]["end_deg"] == pytest.approx(40.0)
