@@ -26,15 +26,17 @@ def test_the_family_is_ruckigs_trapezoid(limits):
     assert tr.end_time == pytest.approx(prof.end_time, abs=1e-12)
     t = np.linspace(0, 12, 6001)
     ours = trapezoid_samples(t, m.start, m.end, tr)
-    q, qd, qdd, _ = prof.sample(t)
+    q, qd, _, _ = prof.sample(t)
     np.testing.assert_allclose(ours[0], q, atol=1e-12)
     np.testing.assert_allclose(ours[1], qd, atol=1e-12)
 
 
 def test_exported_plan_resolves_to_the_optimisers_phases():
     site = baseline_site("paper-fit")
-    timing = {"column": (1.2, 25 * DEG, 8 * DEG, 6 * DEG), "boom": (0.1, 9 * DEG, 9 * DEG, 15 * DEG),
-              "handle": (3.3, 18 * DEG, 12 * DEG, 10 * DEG), "telescope": (1.5, 0.15, 0.1, 0.15)}
+    timing = {"column": (1.2, 25 * DEG, 8 * DEG, 6 * DEG),
+              "boom": (0.1, 9 * DEG, 9 * DEG, 15 * DEG),
+              "handle": (3.3, 18 * DEG, 12 * DEG, 10 * DEG),
+              "telescope": (1.5, 0.15, 0.1, 0.15)}
     plan = export_plan(site, Candidate(12e3, timing))
     for n in LINK_NAMES:
         lim = site.links[n]
