@@ -151,3 +151,25 @@ def test_pretension_only_optimum_is_reproduced_by_its_exported_plan(tmp_path, ca
     assert rec["solver"]["iterations"] >= 1
     plan = json.loads((out / "plan.json").read_text())
     assert plan["links"]["boom"]["end_deg"] == pytest.approx(40.0)
+
+
+def test_ordering_rules_and_cycle_time_become_constraints(tmp_path):
+    import casadi as ca
+
+    from optimize.nlp import _analytic_constraints, layout
+
+    p = tmp_path / "site.toml"
+    p.write_text("base = 'paper-fit'\n[task]\ncycle_time_s = 9\n[[task.rule]]\n"
+                 "link = 'column'\nstarts_after_end_of = 'boom'\ndelay_s = 0.5\n")
+    site = load_site(p)
+    lay = layout(site, "timing")
+    z = ca.MX.sym("z", len(lay.names))
+    exprs, lo, hi, names = _analytic_constraints(site, lay, z)
+    f = ca.Function("g", [z], [ca.vertcat(*exprs)])
+    g = np.asarray(f(lay.start)).ravel()
+    ends = {n: site.baseline.profiles[n].end_time for n in LINK_NAMES}
+    assert g[:4] == pytest.approx([ends[n] for n in LINK_NAMES])
+    assert hi[:4] == [9.0] * 4
+    # column starts at 1 s, the boom ends at 3.75 s: the rule is violated by 3.25 s.
+    assert names[4] == "column starts after boom ends"
+    assert g[4] == pytest.approx(1.0 - 3.75 - 0.5) and lo[4] == 0.0
