@@ -134,12 +134,12 @@ def run_modes(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
     import numpy as np
 
     from model.modes import modal_analysis, rk4_amplification
-    from model.simulation import compiled_integrator, plan_inputs
+    from model.simulation import compiled_integrator, parked_inputs
     from model.statics import initial_state
 
     plan = plan if isinstance(plan, MotionPlan) else load_plan(plan)
     model, _ = compiled_integrator()
-    u0 = plan_inputs(plan)(np.array([0.0]))[0]
+    u0 = parked_inputs(plan)
     init = initial_state(model, params, u0)
     k = model.dynamics.constants(init.p)
     modal = modal_analysis(model, init.x0, u0, k, 1.0 / params["friction_relaxation_time_s"])

@@ -256,11 +256,11 @@ def _knees(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan) -> lis
     combos = sweep_points(others) if others else [{}]
     if len(combos) > 50:
         return []
-    from model.simulation import compiled_integrator, plan_inputs
+    from model.simulation import compiled_integrator, parked_inputs
     from model.statics import knee_slope
 
     model, _ = compiled_integrator()
-    u0 = plan_inputs(plan)(np.array([0.0]))[0]
+    u0 = parked_inputs(plan)
     out = []
     for c in combos:
         try:

@@ -8,14 +8,12 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import numpy as np
-
 from anchorsim import __version__
 from model.harvester import G
 from model.modes import modal_analysis
 from model.parameters import load_parameters
 from model.plotting import fig_rope_tension
-from model.simulation import compiled_integrator, plan_inputs, simulate
+from model.simulation import compiled_integrator, parked_inputs, simulate
 from model.statics import initial_state
 from trajectories import load_plan
 
@@ -210,7 +208,7 @@ def main() -> None:
     ]
     model, _ = compiled_integrator()
     params = load_parameters("paper-fit")
-    u0 = plan_inputs(load_plan("paper"))(np.array([0.0]))[0]
+    u0 = parked_inputs(load_plan("paper"))
     init = initial_state(model, params, u0)
     modal = modal_analysis(model, init.x0, u0, model.dynamics.constants(init.p),
                            1 / params["friction_relaxation_time_s"])

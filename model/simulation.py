@@ -46,6 +46,17 @@ def plan_inputs(plan: MotionPlan) -> Callable[[np.ndarray], np.ndarray]:
     return u
 
 
+def parked_inputs(plan: MotionPlan) -> np.ndarray:
+    """Link inputs of the parked machine: the plan's start pose, every rate zero.
+
+    The initial equilibrium is that of the crane at rest before it moves, even when a link
+    starts at t = 0 (its acceleration steps up at that instant).
+    """
+    u = plan_inputs(plan)(np.array([0.0]))[0].copy()
+    u[4:] = 0.0
+    return u
+
+
 @dataclass(frozen=True)
 class SimulationResult:
     """One simulated operation.
@@ -248,7 +259,7 @@ def simulate(
     n_steps = max(1, round(duration / dt))
     model, integ = compiled_integrator(compile)
     inputs = plan_inputs(plan)
-    u0 = inputs(np.array([0.0]))[0]
+    u0 = parked_inputs(plan)
     init = initial_state(model, params, u0)
     k = model.dynamics.constants(init.p)
     modal = modal_analysis(model, init.x0, u0, k, 1.0 / params["friction_relaxation_time_s"])

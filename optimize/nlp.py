@@ -21,7 +21,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from model.simulation import plan_inputs
+from model.simulation import parked_inputs
 from model.statics import static_need
 from trajectories import LINK_BY_NAME, LINK_NAMES, LinkMotion, MotionPlan
 
@@ -327,7 +327,7 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 40,
     ``InfeasibleSiteError`` when statics alone rule the requirements out.
     """
     t_start = time.perf_counter()
-    u0 = plan_inputs(site.baseline)(np.array([0.0]))[0]
+    u0 = parked_inputs(site.baseline)
     ev = Evaluator(site.params, site.links, site.cycle_time, u0)
     check_statics(site, ev)
     lay = layout(site, mode)

@@ -8,7 +8,7 @@ import pytest
 
 from anchorsim.cli import EXIT_UNSAFE, main
 from model.parameters import ParameterError
-from model.simulation import plan_inputs
+from model.simulation import parked_inputs
 from optimize import anchor_capacity_kN, baseline_site, export_plan, load_site
 from optimize.evaluate import Candidate, Evaluator
 from optimize.profiles import trapezoid, trapezoid_samples
@@ -49,7 +49,7 @@ def test_exported_plan_resolves_to_the_optimisers_phases():
 def short_evaluator():
     site = baseline_site("paper-fit")
     params = site.params.replace(slope_percent=30.0)
-    u0 = plan_inputs(site.baseline)(np.array([0.0]))[0]
+    u0 = parked_inputs(site.baseline)
     ev = Evaluator(params, site.links, 1.5, u0)
     timing = {n: (m.start_time, m.max_speed, m.max_acceleration, m.max_braking)
               for n, m in site.baseline.links.items()}
@@ -107,10 +107,11 @@ def test_paper_site_is_infeasible_with_the_anchor_needed(tmp_path, capsys):
     out = tmp_path / "opt"
     assert main(["optimize", "--out", str(out)]) == EXIT_UNSAFE
     err = capsys.readouterr().err
-    assert "anchor margin at best 1.33 < 2" in err and "61.8 kN" in err
+    # Statics: ~30.1 kN hold the machine (MODEL.md §9), so F_at = 41 kN gives n_at <= 1.36.
+    assert "anchor margin at best 1.36 < 2" in err and "60.2 kN (this one: 41 kN)" in err
     rec = json.loads((out / "optimum.json").read_text())
     assert rec["status"] == "infeasible"
-    assert rec["diagnosis"]["anchor_capacity_needed_kN"] == pytest.approx(61.8, abs=0.1)
+    assert rec["diagnosis"]["anchor_capacity_needed_kN"] == pytest.approx(60.2, abs=0.1)
 
 
 SMALL_TASK = """
