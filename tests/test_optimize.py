@@ -174,3 +174,13 @@ def test_ordering_rules_and_cycle_time_become_constraints(tmp_path):
     # column starts at 1 s, the boom ends at 3.75 s: the rule is violated by 3.25 s.
     assert names[4] == "column starts after boom ends"
     assert g[4] == pytest.approx(1.0 - 3.75 - 0.5) and lo[4] == 0.0
+
+
+def test_the_example_site_file_loads():
+    from pathlib import Path
+
+    site = load_site(Path(__file__).parent.parent / "examples" / "site.toml")
+    assert site.params["slope_percent"] == 60
+    assert site.params["anchor_capacity_kN"] == pytest.approx(
+        anchor_capacity_kN("norway_spruce", 0.4, 26.0, 1.0))
+    assert site.rules[0].link == "column" and site.rules[0].after_end
