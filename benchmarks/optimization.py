@@ -4,7 +4,7 @@ Prints, for the paper-fit baseline site (Tab. 1 with the fitted friction, Tab. 2
 margins 2 and 2, slide <= 10 mm, every wheel loaded): wall time, IPOPT iterations,
 simulations and gradient sweeps, the peak rope tension before and after, and whether the
 requirements were met; and the time the paper set takes to be diagnosed infeasible.
-Target: under 2 minutes. Run: ``.venv/bin/python benchmarks/optimize.py [MAX_ITER]``.
+Target: under 2 minutes. Run: ``.venv/bin/python benchmarks/optimization.py [MAX_ITER]``.
 """
 
 from __future__ import annotations
