@@ -354,8 +354,8 @@ def envelope(config: str | None, plan_name: str, required_rope_factor: float,
 @CONFIG_OPTION
 @click.option("--pretension-only", is_flag=True, help="Keep the baseline timing.")
 @click.option("--timing-only", is_flag=True, help="Keep the site's pre-tension.")
-@click.option("--max-iter", type=click.IntRange(min=1), default=40, show_default=True,
-              metavar="N", help="IPOPT iteration limit.")
+@click.option("--max-iter", type=click.IntRange(min=1), default=30, show_default=True,
+              metavar="N", help="IPOPT iteration limit per start (two starts with timing).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               default=Path("out/optimize"), show_default=True, metavar="DIR",
               help="Folder for optimum.json, plan.json, plan.csv and the plots.")

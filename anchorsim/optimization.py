@@ -40,7 +40,7 @@ def site_inputs(site: Site) -> dict[str, Any]:
 
 
 def run_optimization(site: Site, mode: str, out_dir: Path, *, plots: bool = True,
-                     max_iter: int = 40, echo: Callable[[str], None] = print) -> dict[str, Any]:
+                     max_iter: int = 30, echo: Callable[[str], None] = print) -> dict[str, Any]:
     """Optimise, re-simulate the exported plan at 0.1 ms, write the folder atomically."""
     from tqdm import tqdm
 

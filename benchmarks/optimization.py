@@ -17,7 +17,7 @@ from optimize.evaluate import opt_blocks
 
 
 def main() -> None:
-    max_iter = int(sys.argv[1]) if len(sys.argv) > 1 else 40
+    max_iter = int(sys.argv[1]) if len(sys.argv) > 1 else 30
     t0 = time.perf_counter()
     opt_blocks()
     print(f"build + compile of the optimiser's blocks (or cache load): "

@@ -86,6 +86,25 @@ def layout(site: Site, mode: str) -> Layout:
                   free_s, free_t, Candidate(pre * 1e3, timing))
 
 
+def gentle_start(site: Site, lay: Layout) -> np.ndarray:
+    """A second start: every moving link from t = 0, spread over 95 % of the cycle time
+    with the smallest acceleration that gets there (a triangle), within the machine's
+    limits; the pre-tension of the baseline."""
+    z = lay.start.copy()
+    i = 1 if lay.free_pretension else 0
+    if not lay.free_timing:
+        return z
+    span = 0.95 * site.cycle_time
+    for n in lay.moving:
+        lim, k = site.links[n], LINK_BY_NAME[n].to_si
+        d = abs(lim.end - lim.start)
+        acc = min(4 * d / span**2, lim.max_acceleration, lim.max_braking)
+        v = min(math.sqrt(d * acc) * 1.02, lim.max_speed)  # just above the triangle's peak
+        z[i : i + 4] = [0.0, v / k, acc / k, acc / k]
+        i += 4
+    return np.clip(z, lay.lower, lay.upper)
+
+
 def candidate(lay: Layout, z: np.ndarray) -> Candidate:
     """Decision vector -> candidate (SI)."""
     z = np.asarray(z, dtype=float).ravel()
@@ -319,7 +338,7 @@ def _static_wheel_loads(ev: Evaluator, u: np.ndarray) -> np.ndarray:
     return np.minimum(y[idx], comp) / 1e3
 
 
-def optimize_site(site: Site, mode: str = "both", max_iter: int = 40,
+def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
                   progress: Any = None) -> Optimum:
     """Solve the NLP for ``site`` (see module docstring).
 
@@ -357,12 +376,26 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 40,
         "error_on_fail": False,
     }
     solver = ca.nlpsol("anchorsim", "ipopt", {"x": z, "f": y[0], "g": g}, opts)
-    sol = solver(x0=lay.start, lbx=lay.lower, ubx=lay.upper, lbg=lbg, ubg=ubg)
-    stats = solver.stats()
-    z_opt = np.asarray(sol["x"]).ravel()
+    # Multi-start (the problem is not convex): the baseline, and for timing a gentle start
+    # spreading every move over the cycle; keep the feasible one with the lowest peak, else
+    # the least violating.
+    starts = [lay.start] + ([gentle_start(site, lay)] if lay.free_timing else [])
+    lbg_a, ubg_a = np.array(lbg, dtype=float), np.array(ubg, dtype=float)
+    best = None
+    iterations = 0
+    for x0 in starts:
+        sol = solver(x0=x0, lbx=lay.lower, ubx=lay.upper, lbg=lbg, ubg=ubg)
+        stats = solver.stats()
+        iterations += int(stats["iter_count"])
+        gv_i = np.asarray(sol["g"]).ravel()
+        viol = float(np.sum(np.maximum(gv_i - ubg_a, 0) / np.maximum(1, np.abs(ubg_a)))
+                     + np.sum(np.maximum(lbg_a - gv_i, 0) / np.maximum(1, np.abs(lbg_a))))
+        score = (viol > 1e-3, viol if viol > 1e-3 else 0.0, float(sol["f"]))
+        if best is None or score < best[0]:
+            best = (score, np.asarray(sol["x"]).ravel(), gv_i, stats)
+    _, z_opt, gv, stats = best
     cand = candidate(lay, z_opt)
     run = sim.run(z_opt)
-    gv = np.asarray(sol["g"]).ravel()
     active = [n for n, v, lo_, hi_ in zip(g_names, gv, lbg, ubg, strict=True)
               if abs(v - lo_) < 1e-3 * max(1, abs(lo_)) or abs(v - hi_) < 1e-3 * max(1, abs(hi_))]
     span = lay.upper - lay.lower
@@ -375,11 +408,12 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 40,
     return Optimum(
         candidate=cand, measures=run.measures, baseline_measures=base_run.measures,
         success=bool(stats["success"]) and feasible, status=str(stats["return_status"]),
-        iterations=int(stats["iter_count"]), wall_time_s=time.perf_counter() - t_start,
+        iterations=iterations, wall_time_s=time.perf_counter() - t_start,
         simulations=counter["simulations"], gradients=counter["gradients"], active=active,
         peak_limit_kN=limit, plan=export_plan(site, cand),
         baseline_plan=export_plan(site, lay.fixed), mode=mode, z=z_opt,
-        names=lay.names, extra={"feasible": feasible, "cos_psi_max": cos_psi},
+        names=lay.names, extra={"feasible": feasible, "cos_psi_max": cos_psi,
+                                "starts": len(starts)},
     )
 
 
