@@ -12,7 +12,7 @@ from model.parameters import ParameterSet
 from model.simulation import SimulationResult, simulate
 from trajectories import MotionPlan, load_plan, plan_to_dict
 
-from .output import atomic_output_dir, provenance
+from .output import atomic_output_dir, progress_bar, provenance
 
 
 def safety_verdict(summary: dict[str, Any], required_rope: float, required_anchor: float,
@@ -56,19 +56,10 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
                    required_anchor_factor: float = 2.0, fail_unsafe: bool = False,
                    echo: Callable[[str], None] = print) -> SimulationResult:
     """Simulate, write the result folder atomically and print the key figures."""
-    from tqdm import tqdm
-
     from .cli import UnsafeResultError
 
     plan = plan if isinstance(plan, MotionPlan) else load_plan(plan)
-    with tqdm(total=1, unit="step", unit_scale=True, desc="simulating", leave=False,
-              disable=None) as bar:
-
-        def progress(done: int, total: int) -> None:
-            bar.total = total
-            bar.n = done
-            bar.refresh()
-
+    with progress_bar("simulating", "step", unit_scale=True, leave=False) as progress:
         res = simulate(params, plan, dt=dt, duration=duration, progress=progress)
     report = simulation_report(res, required_rope_factor, required_anchor_factor)
     df = res.frame()

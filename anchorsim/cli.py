@@ -231,11 +231,11 @@ def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
     slope_percent swept, the knee (the slope above which the rope, not the wheels, holds
     the machine) is printed and written to DIR/knee.json.
     """
-    from tqdm import tqdm
 
     from model.parameters import ParameterError
     from trajectories import load_plan
 
+    from .output import progress_bar
     from .sweep import parse_axis, run_sweep
 
     if workers is not None and scheduler is not None:
@@ -246,12 +246,7 @@ def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
     parsed = [parse_axis(axes[i], axes[i + 1]) for i in range(0, len(axes), 2)]
     params = _parameters(config, None, None)
     motion = load_plan(plan_name)
-    with tqdm(total=1, unit="point", desc="sweep", disable=None) as bar:
-
-        def progress(done: int, total: int) -> None:
-            bar.total, bar.n = total, done
-            bar.refresh()
-
+    with progress_bar("sweep", "point") as progress:
         res = run_sweep(parsed, params, motion, out_dir=out_dir, dt=dt, duration=duration,
                         workers=workers, scheduler=scheduler, progress=progress,
                         plots=not no_plots)
@@ -302,7 +297,7 @@ def envelope(config: str | None, plan_name: str, required_rope_factor: float,
     from trajectories import load_plan
 
     from .envelope import Requirements, boundary, envelope_map, max_safe_slope, write_envelope
-    from .output import atomic_output_dir, provenance
+    from .output import atomic_output_dir, progress_bar, provenance
     from .sweep import parse_axis
 
     if workers is not None and scheduler is not None:
@@ -326,12 +321,7 @@ def envelope(config: str | None, plan_name: str, required_rope_factor: float,
                   "limited_by": list(lim.limited_by), "simulations": lim.simulations,
                   "requirements": req.__dict__}
         if not no_map:
-            with tqdm(total=1, desc="map", unit="point", disable=None) as bar:
-
-                def progress(done: int, total: int) -> None:
-                    bar.total, bar.n = total, done
-                    bar.refresh()
-
+            with progress_bar("map", "point") as progress:
                 table = envelope_map(params, motion, req, s_axis, p_axis, out_dir=None, dt=dt,
                                      duration=duration, workers=workers, scheduler=scheduler,
                                      progress=progress)

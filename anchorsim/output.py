@@ -49,6 +49,20 @@ def atomic_output_dir(out: str | Path) -> Iterator[Path]:
     tmp.rmdir()
 
 
+@contextlib.contextmanager
+def progress_bar(desc: str, unit: str, **kw: Any) -> Iterator[Any]:
+    """A tqdm bar (hidden when not on a terminal) and a ``progress(done, total)`` setter."""
+    from tqdm import tqdm
+
+    with tqdm(total=1, desc=desc, unit=unit, disable=None, **kw) as bar:
+
+        def progress(done: int, total: int) -> None:
+            bar.total, bar.n = total, done
+            bar.refresh()
+
+        yield progress
+
+
 def provenance(inputs: dict[str, Any]) -> dict[str, Any]:
     """What made a result: package version, interpreter, time and the full inputs."""
     import casadi
