@@ -272,3 +272,13 @@ def test_a_diverging_run_stops_and_names_the_time():
     x0[NQ + INDEX["head_y"]] = 50.0  # a violent kick: states leave the physical bound
     with pytest.raises(DivergenceError, match=r"at t = \d+\.\d+ s"):
         integrate(integ, x0, IDLE, model.dynamics.constants(init.p), 1e-4, 5000, bound=1.0)
+
+
+def test_a_duration_longer_than_the_plan_keeps_the_crane_still():
+    res = simulate("paper-fit", "paper", duration=9.0, dt=5e-4)
+    df = res.frame()
+    after = df[df["time_s"] > 8.0]
+    assert res.time[-1] == pytest.approx(9.0)
+    for link in ("column_q_deg", "boom_q_deg", "handle_q_deg"):
+        assert np.ptp(after[link]) == 0.0
+    assert after["operational_force_kN"].std() < 1e-9  # no crane acceleration after 8 s
