@@ -1,7 +1,18 @@
 """anchorsim: dynamics and optimisation of winch-assisted harvesters on steep slopes.
 
-The application layer: command line, result files and the public API. The physics lives
-in ``model``, the crane motion in ``trajectories``, the optimiser in ``optimize``.
+The public Python API (the command line is a thin layer over it)::
+
+    import anchorsim
+    res = anchorsim.simulate(config="paper-fit", slope_percent=70)
+    res.summary()["rope_tension_kN"], res.plot()
+    sw = anchorsim.sweep({"slope_percent": "50:100:10"}, config="paper-fit")
+    sw.table, sw.knees, sw.plot()
+    opt = anchorsim.optimize(site="examples/site.toml", mode="pretension")
+    opt.record["pretension_kN"], opt.plot()
+
+Units: SI inside; parameter names carry their unit (``pretension_kN``, ``slope_percent``).
+The physics lives in ``model``, the crane motion in ``trajectories``, the optimiser in
+``optimize``.
 """
 
 from importlib.metadata import PackageNotFoundError, version
@@ -11,4 +22,6 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0+unknown"
 
-__all__ = ["__version__"]
+from .api import optimize, simulate, sweep
+
+__all__ = ["__version__", "optimize", "simulate", "sweep"]

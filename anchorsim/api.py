@@ -9,10 +9,92 @@ from pathlib import Path
 from typing import Any
 
 from model.parameters import ParameterSet
-from model.simulation import SimulationResult, simulate
+from model.simulation import SimulationResult
+from model.simulation import simulate as _simulate
 from trajectories import MotionPlan, load_plan, plan_to_dict
 
 from .output import atomic_output_dir, progress_bar, provenance
+
+
+def simulate(config: str | Path | ParameterSet | None = None,
+             plan: str | Path | MotionPlan = "paper", *, slope_percent: float | None = None,
+             pretension_kN: float | None = None, dt: float = 1e-4,
+             duration: float | None = None, **overrides: float) -> SimulationResult:
+    """Simulate one crane operation.
+
+    Parameters
+    ----------
+    config : str, path, ParameterSet or None
+        ``"paper"`` (default), ``"paper-fit"``, a TOML file of overrides, or a set.
+    plan : str, path or MotionPlan
+        ``"paper"`` (default), ``"idle"``, a plan file, or a plan.
+    slope_percent, pretension_kN : float, optional
+        Shortcuts for the two most changed inputs [%], [kN].
+    dt : float
+        RK4 step [s].
+    duration : float, optional
+        Simulated time [s] (default: the plan's).
+    **overrides : float
+        Any other parameter by its name (e.g. ``rope_length_m=40``).
+
+    Returns
+    -------
+    model.simulation.SimulationResult
+        ``.time`` [s], ``.frame()`` (units in the column names), ``.summary()``,
+        ``.plot()``.
+    """
+    from model.parameters import load_parameters
+
+    params = config if isinstance(config, ParameterSet) else load_parameters(config)
+    changes = {k: v for k, v in (("slope_percent", slope_percent),
+                                 ("pretension_kN", pretension_kN)) if v is not None}
+    changes.update(overrides)
+    if changes:
+        params = params.replace(source="Python API", **changes)
+    return _simulate(params, plan if isinstance(plan, MotionPlan) else load_plan(plan),
+                     dt=dt, duration=duration)
+
+
+def sweep(axes: dict[str, str | float], config: str | Path | ParameterSet | None = None,
+          plan: str | Path | MotionPlan = "paper", *, workers: int | None = 1,
+          scheduler: str | None = None, out_dir: str | Path | None = None, dt: float = 1e-4,
+          duration: float | None = None):
+    """Simulate every combination of parameter values.
+
+    ``axes`` maps parameter names to ``"START:STOP:STEP"`` strings (STOP included) or single
+    values, e.g. ``{"slope_percent": "50:100:5"}``. ``workers=1`` runs in this process;
+    ``None`` starts a local Dask cluster with one process per core; ``scheduler`` uses an
+    existing Dask scheduler. Returns a ``SweepResult`` (``.table``, ``.knees``, ``.plot()``);
+    with ``out_dir`` the rows also stream to ``sweep.csv`` there (resumable).
+    """
+    from model.parameters import load_parameters
+
+    from .sweeps import parse_axis, run_sweep
+
+    params = config if isinstance(config, ParameterSet) else load_parameters(config)
+    parsed = [parse_axis(k, str(v)) for k, v in axes.items()]
+    return run_sweep(parsed, params, plan if isinstance(plan, MotionPlan) else load_plan(plan),
+                     out_dir=Path(out_dir) if out_dir else None, dt=dt, duration=duration,
+                     workers=workers, scheduler=scheduler, plots=out_dir is not None)
+
+
+def optimize(site: str | Path | None = None, config: str | None = None, *,
+             mode: str = "both", max_iter: int = 30):
+    """Pre-tension and link timing with the lowest peak rope tension within the margins.
+
+    ``site`` is a site file (default: the paper's baseline site built on ``config``);
+    ``mode`` is ``"both"``, ``"pretension"`` or ``"timing"``. Returns an
+    ``OptimizationResult`` (``.record`` as in optimum.json, ``.plan`` to export,
+    ``.feasible``, ``.plot()``). Raises ``optimize.InfeasibleSiteError`` with a diagnosis
+    when statics alone rule the requirements out.
+    """
+    from optimize import load_site
+
+    from .optimization import optimize_and_check
+
+    if mode not in ("both", "pretension", "timing"):
+        raise ValueError(f"mode must be 'both', 'pretension' or 'timing', got {mode!r}")
+    return optimize_and_check(load_site(site, base=config), mode, max_iter=max_iter)
 
 
 def safety_verdict(summary: dict[str, Any], required_rope: float, required_anchor: float,
@@ -60,7 +142,7 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
 
     plan = plan if isinstance(plan, MotionPlan) else load_plan(plan)
     with progress_bar("simulating", "step", unit_scale=True, leave=False) as progress:
-        res = simulate(params, plan, dt=dt, duration=duration, progress=progress)
+        res = _simulate(params, plan, dt=dt, duration=duration, progress=progress)
     report = simulation_report(res, required_rope_factor, required_anchor_factor)
     df = res.frame()
     every = max(1, round(1.0 / (csv_rate * dt)))

@@ -236,7 +236,7 @@ def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
     from trajectories import load_plan
 
     from .output import progress_bar
-    from .sweep import parse_axis, run_sweep
+    from .sweeps import parse_axis, run_sweep
 
     if workers is not None and scheduler is not None:
         raise click.UsageError("give either --workers or --scheduler, not both")
@@ -298,7 +298,7 @@ def envelope(config: str | None, plan_name: str, required_rope_factor: float,
 
     from .envelope import Requirements, boundary, envelope_map, max_safe_slope, write_envelope
     from .output import atomic_output_dir, progress_bar, provenance
-    from .sweep import parse_axis
+    from .sweeps import parse_axis
 
     if workers is not None and scheduler is not None:
         raise click.UsageError("give either --workers or --scheduler, not both")

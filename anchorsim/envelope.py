@@ -21,7 +21,7 @@ import pandas as pd
 from model.parameters import ParameterSet
 from trajectories import MotionPlan
 
-from .sweep import SweepAxis, run_point, run_sweep
+from .sweeps import SweepAxis, run_point, run_sweep
 
 CRITERIA = ("rope", "anchor", "slide")
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +15,7 @@ from model.simulation import SimulationResult, simulate
 from optimize import InfeasibleSiteError, Optimum, Site, optimize_site
 from optimize.evaluate import BETA_KN, NLP_DT
 from optimize.profiles import SMOOTHING_WIDTH
-from trajectories import LINKS, dumps_plan, plan_to_dict, setpoints_frame
+from trajectories import LINKS, MotionPlan, dumps_plan, plan_to_dict, setpoints_frame
 
 from .output import atomic_output_dir, provenance
 
@@ -39,6 +40,50 @@ def site_inputs(site: Site) -> dict[str, Any]:
     }
 
 
+@dataclass(frozen=True)
+class OptimizationResult:
+    """An optimisation, checked by re-simulating its exported plan at 0.1 ms.
+
+    Attributes
+    ----------
+    record : dict
+        The content of optimum.json (pre-tension, peaks, margins, timings, solver report).
+    optimum : optimize.Optimum
+    plan : MotionPlan
+        The exported plan (Ruckig reproduces its phases).
+    check, baseline : SimulationResult
+        The exported plan and the baseline, simulated at 0.1 ms.
+    """
+
+    record: dict[str, Any]
+    optimum: Optimum
+    plan: MotionPlan
+    check: SimulationResult
+    baseline: SimulationResult
+
+    @property
+    def feasible(self) -> bool:
+        """Whether every requirement holds."""
+        return bool(self.record["feasible"])
+
+    def plot(self):
+        """Rope tension before and after."""
+        return _tension_figure(self.optimum, self.check, self.baseline)
+
+
+def optimize_and_check(site: Site, mode: str, *, max_iter: int = 30,
+                       progress: Callable[[int, dict[str, float]], None] | None = None,
+                       ) -> OptimizationResult:
+    """Optimise and re-simulate the exported plan and the baseline at 0.1 ms."""
+    opt = optimize_site(site, mode, max_iter=max_iter, progress=progress)
+    params = site.params.replace(source="optimum", pretension_kN=opt.candidate.pretension / 1e3)
+    # Over the optimiser's horizon (the cycle time), at the model's full resolution.
+    check = simulate(params, opt.plan, dt=1e-4, duration=site.cycle_time)
+    base = simulate(site.params, opt.baseline_plan, dt=1e-4,
+                    duration=opt.baseline_plan.total_duration)
+    return OptimizationResult(optimum_record(site, opt, check, base), opt, opt.plan, check, base)
+
+
 def run_optimization(site: Site, mode: str, out_dir: Path, *, plots: bool = True,
                      max_iter: int = 30, echo: Callable[[str], None] = print) -> dict[str, Any]:
     """Optimise, re-simulate the exported plan at 0.1 ms, write the folder atomically."""
@@ -53,7 +98,7 @@ def run_optimization(site: Site, mode: str, out_dir: Path, *, plots: bool = True
             bar.set_postfix(peak_kN=f"{m['true_peak_kN']:.2f}", slide_mm=f"{m['slide_mm']:.1f}")
 
         try:
-            opt = optimize_site(site, mode, max_iter=max_iter, progress=progress)
+            res = optimize_and_check(site, mode, max_iter=max_iter, progress=progress)
         except InfeasibleSiteError as exc:
             record = {"status": "infeasible", "diagnosis": exc.diagnosis, "message": str(exc),
                       "required_rope_safety_factor": site.rope_safety_factor,
@@ -62,12 +107,7 @@ def run_optimization(site: Site, mode: str, out_dir: Path, *, plots: bool = True
             with atomic_output_dir(out_dir) as tmp:
                 (tmp / "optimum.json").write_text(json.dumps(record, indent=2, default=_json))
             raise UnsafeResultError(f"infeasible site: {exc}") from None
-    params = site.params.replace(source="optimum", pretension_kN=opt.candidate.pretension / 1e3)
-    # Over the optimiser's horizon (the cycle time), at the model's full resolution.
-    check = simulate(params, opt.plan, dt=1e-4, duration=site.cycle_time)
-    base = simulate(site.params, opt.baseline_plan, dt=1e-4,
-                    duration=opt.baseline_plan.total_duration)
-    record = optimum_record(site, opt, check, base)
+    opt, check, base, record = res.optimum, res.check, res.baseline, res.record
     with atomic_output_dir(out_dir) as tmp:
         (tmp / "optimum.json").write_text(json.dumps(record, indent=2, default=_json) + "\n")
         (tmp / "plan.json").write_text(dumps_plan(opt.plan))
@@ -201,15 +241,7 @@ def _plots(folder: Path, site: Site, opt: Optimum, check: SimulationResult,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(9, 4.5), constrained_layout=True)
-    ax.plot(base.time, base.rope_tension / 1e3, label="baseline", lw=1.1)
-    ax.plot(check.time, check.rope_tension / 1e3, label="optimum", lw=1.4)
-    ax.axhline(opt.peak_limit_kN, color="C3", ls="--", label="allowed by the margins")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("rope tension [kN]")
-    ax.set_title("Rope tension before and after optimisation")
-    ax.grid(alpha=0.3)
-    ax.legend()
+    fig = _tension_figure(opt, check, base)
     fig.savefig(folder / "rope_tension_before_after.png", dpi=110)
     plt.close(fig)
     t = np.linspace(0, max(site.cycle_time, opt.plan.total_duration), 2000)
@@ -230,6 +262,24 @@ def _plots(folder: Path, site: Site, opt: Optimum, check: SimulationResult,
     axs[0, 0].legend()
     fig.savefig(folder / "link_profiles_before_after.png", dpi=110)
     plt.close(fig)
+
+
+def _tension_figure(opt: Optimum, check: SimulationResult, base: SimulationResult):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 4.5), constrained_layout=True)
+    ax.plot(base.time, base.rope_tension / 1e3, label="baseline", lw=1.1)
+    ax.plot(check.time, check.rope_tension / 1e3, label="optimum", lw=1.4)
+    ax.axhline(opt.peak_limit_kN, color="C3", ls="--", label="allowed by the margins")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("rope tension [kN]")
+    ax.set_title("Rope tension before and after optimisation")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return fig
 
 
 def _json(o: Any) -> Any:

@@ -12,7 +12,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 if TYPE_CHECKING:
-    from .sweep import SweepResult
+    from .sweeps import SweepResult
 
 
 def plot_sweep(res: SweepResult) -> Figure:

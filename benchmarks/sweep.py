@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from anchorsim.sweep import parse_axis, run_point, run_sweep
+from anchorsim.sweeps import parse_axis, run_point, run_sweep
 from model.parameters import load_parameters
 from model.simulation import compiled_integrator, plan_inputs
 from model.statics import initial_state

@@ -37,7 +37,7 @@ def fig4_section(img: Path) -> list[str]:
     """Fig. 4: rope tension against slope for both sets, the knee, the boom moment."""
     import matplotlib.pyplot as plt
 
-    from anchorsim.sweep import parse_axis, run_sweep
+    from anchorsim.sweeps import parse_axis, run_sweep
     from model.reference import FIG4
 
     plan = load_plan("paper")

@@ -93,3 +93,13 @@ def test_parameter_documentation_is_current():
     spec.loader.exec_module(gen)
     assert (root / "docs" / "parameters.md").read_text() == gen.render(), (
         "docs/parameters.md is stale: run docs/generate_parameters.py")
+
+
+def test_notebooks_are_stored_without_outputs():
+    from pathlib import Path
+
+    for nb in (Path(__file__).parent.parent / "notebooks").glob("*.ipynb"):
+        data = json.loads(nb.read_text())
+        for cell in data["cells"]:
+            if cell["cell_type"] == "code":
+                assert cell["outputs"] == [] and cell["execution_count"] is None, nb.name

@@ -4,7 +4,7 @@ import json
 
 from anchorsim.cli import EXIT_OK, main
 from anchorsim.envelope import Requirements, limits, max_safe_slope
-from anchorsim.sweep import run_point
+from anchorsim.sweeps import run_point
 from model.parameters import load_parameters
 from trajectories import load_plan
 

@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 
 import model.simulation
-from anchorsim import sweep as sw
+from anchorsim import sweeps as sw
 from anchorsim.cli import EXIT_INPUT, EXIT_OK, main
 from model.parameters import ParameterError, load_parameters
 from trajectories import load_plan
