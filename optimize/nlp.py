@@ -1,8 +1,9 @@
 """The nonlinear program: pre-tension and link timing for the lowest peak rope tension.
 
-Decision variables (boundary units, so that IPOPT sees numbers of order 1-100): the
-pre-tension [kN] and, per moving link, its start time [s], steady speed, acceleration and
-braking limits (within the machine's). Objective: the peak rope tension over the
+Decision variables (numbers of order 1-10 for IPOPT): the pre-tension [kN] and, per
+moving link, its start time and the durations of its acceleration, steady and braking
+phases [s]; the speed, acceleration and braking limits follow and must stay within the
+machine's. Objective: the peak rope tension over the
 operation as a smooth maximum (log-sum-exp, sharpness ``BETA_KN``; its gap to the true
 maximum is reported). Constraints: the peak below what the rope and anchor margins allow
 (eqn. 17-18), the harvester's movement along the slope within the tolerance, every wheel
@@ -26,7 +27,7 @@ from model.statics import static_need
 from trajectories import LINK_BY_NAME, LINK_NAMES, LinkMotion, MotionPlan
 
 from .evaluate import BETA_KN, Candidate, Evaluator, Run
-from .profiles import phases
+from .profiles import trapezoid
 from .site import Site
 
 
@@ -50,10 +51,16 @@ class Layout:
     free_pretension: bool
     free_timing: bool
     fixed: Candidate
+    distances: dict[str, float] = field(default_factory=dict)
 
 
 def layout(site: Site, mode: str) -> Layout:
-    """Decision variables for ``mode`` = 'both', 'pretension' or 'timing'."""
+    """Decision variables for ``mode`` = 'both', 'pretension' or 'timing'.
+
+    Timing is parametrised by each move's start time and phase durations (acceleration,
+    steady, braking): the cycle time is then a linear constraint, and the speed and
+    acceleration limits Ruckig needs follow in closed form (``limits_from_phases``).
+    """
     base = site.baseline
     pre = site.params["pretension_kN"]
     lo_s, hi_s = site.pretension_range_kN
@@ -68,39 +75,52 @@ def layout(site: Site, mode: str) -> Layout:
     moving = tuple(n for n in LINK_NAMES if site.links[n].end != site.links[n].start)
     timing = {}
     for n in LINK_NAMES:
-        lim, info, m = site.links[n], LINK_BY_NAME[n], base.links[n]
-        k = info.to_si
+        lim, m = site.links[n], base.links[n]
         t = (m.start_time, min(m.max_speed, lim.max_speed),
              min(m.max_acceleration, lim.max_acceleration), min(m.max_braking, lim.max_braking))
         timing[n] = t
         if free_t and n in moving:
-            u = info.unit
-            names += [f"{n}.start_time_s", f"{n}.max_speed_{u}_s",
-                      f"{n}.max_acceleration_{u}_s2", f"{n}.max_braking_{u}_s2"]
-            lower += [0.0, 0.1 * lim.max_speed / k, 0.1 * lim.max_acceleration / k,
-                      0.1 * lim.max_braking / k]
-            upper += [site.cycle_time, lim.max_speed / k, lim.max_acceleration / k,
-                      lim.max_braking / k]
-            start += [t[0], t[1] / k, t[2] / k, t[3] / k]
+            tr = trapezoid(t[0], abs(lim.end - lim.start), *t[1:])
+            names += [f"{n}.start_time_s", f"{n}.acceleration_s", f"{n}.steady_s",
+                      f"{n}.braking_s"]
+            lower += [0.0, 0.05, 0.0, 0.05]
+            upper += [site.cycle_time] * 4
+            start += [tr.start_time, tr.acceleration_time, tr.steady_time, tr.braking_time]
     return Layout(tuple(names), np.array(lower), np.array(upper), np.array(start), moving,
-                  free_s, free_t, Candidate(pre * 1e3, timing))
+                  free_s, free_t, Candidate(pre * 1e3, timing),
+                  {n: abs(site.links[n].end - site.links[n].start) for n in LINK_NAMES})
+
+
+def limits_from_phases(distance: float, ta, tc, tb):
+    """Speed, acceleration and braking of the trapezoid with these phases (Ruckig, given
+    exactly these limits, returns exactly these phases)."""
+    s = ta / 2 + tc + tb / 2
+    v = distance / s
+    return v, v / ta, v / tb
+
+
+def _limits_jacobian(distance: float, ta: float, tc: float, tb: float) -> np.ndarray:
+    """d(t0, v, a, b) / d(t0, T_a, T_c, T_b)."""
+    s = ta / 2 + tc + tb / 2
+    d = distance
+    return np.array([
+        [1.0, 0.0, 0.0, 0.0],
+        [0.0, -d / (2 * s**2), -d / s**2, -d / (2 * s**2)],
+        [0.0, -d / (s * ta**2) - d / (2 * s**2 * ta), -d / (s**2 * ta), -d / (2 * s**2 * ta)],
+        [0.0, -d / (2 * s**2 * tb), -d / (s**2 * tb), -d / (s * tb**2) - d / (2 * s**2 * tb)],
+    ])
 
 
 def gentle_start(site: Site, lay: Layout) -> np.ndarray:
-    """A second start: every moving link from t = 0, spread over 95 % of the cycle time
-    with the smallest acceleration that gets there (a triangle), within the machine's
-    limits; the pre-tension of the baseline."""
+    """A second start: every moving link from t = 0, spread over 95 % of the cycle time as
+    a triangle (the smallest acceleration that gets there); the baseline pre-tension."""
     z = lay.start.copy()
     i = 1 if lay.free_pretension else 0
     if not lay.free_timing:
         return z
-    span = 0.95 * site.cycle_time
-    for n in lay.moving:
-        lim, k = site.links[n], LINK_BY_NAME[n].to_si
-        d = abs(lim.end - lim.start)
-        acc = min(4 * d / span**2, lim.max_acceleration, lim.max_braking)
-        v = min(math.sqrt(d * acc) * 1.02, lim.max_speed)  # just above the triangle's peak
-        z[i : i + 4] = [0.0, v / k, acc / k, acc / k]
+    half = 0.95 * site.cycle_time / 2
+    for _ in lay.moving:
+        z[i : i + 4] = [0.0, half, 0.0, half]
         i += 4
     return np.clip(z, lay.lower, lay.upper)
 
@@ -116,10 +136,15 @@ def candidate(lay: Layout, z: np.ndarray) -> Candidate:
     timing = dict(lay.fixed.timing)
     if lay.free_timing:
         for n in lay.moving:
-            k = LINK_BY_NAME[n].to_si
-            timing[n] = (z[i], z[i + 1] * k, z[i + 2] * k, z[i + 3] * k)
+            d = abs(lay_distance(lay, n))
+            timing[n] = (z[i], *limits_from_phases(d, z[i + 1], z[i + 2], z[i + 3]))
             i += 4
     return Candidate(pre, timing)
+
+
+def lay_distance(lay: Layout, name: str) -> float:
+    """Length of a link's move [rad or m] (kept with the layout's fixed candidate)."""
+    return lay.distances[name]
 
 
 class _Simulation(ca.Callback):
@@ -207,37 +232,40 @@ class _SimulationJacobian(ca.Callback):
             if lay.free_timing:
                 for n in lay.moving:
                     i = LINK_NAMES.index(n) * 6
-                    k = LINK_BY_NAME[n].to_si
-                    jac[r, c : c + 4] = g_p[i : i + 4] * np.array([1.0, k, k, k])
+                    dpz = _limits_jacobian(lay.distances[n], *z[c + 1 : c + 4])
+                    jac[r, c : c + 4] = g_p[i : i + 4] @ dpz
                     c += 4
         return jac
 
 
 def _analytic_constraints(site: Site, lay: Layout, z: ca.MX) -> tuple[list, list, list, list]:
-    """End times within the cycle and the ordering rules, as MX of z."""
+    """Cycle time (linear in the phases), machine limits and ordering rules, as MX of z."""
     exprs, lo, hi, names = [], [], [], []
     starts, ends = {}, {}
     i = 1 if lay.free_pretension else 0
     for n in LINK_NAMES:
         lim = site.links[n]
-        d = abs(lim.end - lim.start)
-        k = LINK_BY_NAME[n].to_si
+        d = lay.distances[n]
         if lay.free_timing and n in lay.moving:
-            t0, v, a, b = z[i], z[i + 1] * k, z[i + 2] * k, z[i + 3] * k
+            t0, ta, tc, tb = z[i], z[i + 1], z[i + 2], z[i + 3]
             i += 4
-        else:
-            t0, v, a, b = lay.fixed.timing[n]
-        if d > 0:
-            _, ta, tc, tb = phases(d, v, a, b, fmin=ca.fmin) if isinstance(v, ca.MX) else phases(
-                d, v, a, b)
             starts[n], ends[n] = t0, t0 + ta + tc + tb
-        else:
-            starts[n] = ends[n] = t0
-        if lay.free_timing and n in lay.moving:
+            v, a, b = limits_from_phases(d, ta, tc, tb)
+            for val, cap, what in ((v, lim.max_speed, "speed"), (a, lim.max_acceleration,
+                                                                 "acceleration"),
+                                   (b, lim.max_braking, "braking")):
+                exprs.append(val / cap)
+                lo.append(-np.inf)
+                hi.append(1.0)
+                names.append(f"{n} {what} within the machine's limit")
             exprs.append(ends[n])
             lo.append(-np.inf)
             hi.append(site.cycle_time)
             names.append(f"{n} reaches its target by the cycle time")
+        else:
+            t0, v, a, b = lay.fixed.timing[n]
+            starts[n] = t0
+            ends[n] = trapezoid(t0, d, v, a, b).end_time if d > 0 else t0
     for r in site.rules:
         ref = ends[r.other] if r.after_end else starts[r.other]
         e = starts[r.link] - ref - r.delay

@@ -167,13 +167,18 @@ def test_ordering_rules_and_cycle_time_become_constraints(tmp_path):
     z = ca.MX.sym("z", len(lay.names))
     exprs, lo, hi, names = _analytic_constraints(site, lay, z)
     f = ca.Function("g", [z], [ca.vertcat(*exprs)])
-    g = np.asarray(f(lay.start)).ravel()
-    ends = {n: site.baseline.profiles[n].end_time for n in LINK_NAMES}
-    assert g[:4] == pytest.approx([ends[n] for n in LINK_NAMES])
-    assert hi[:4] == [9.0] * 4
+    g = dict(zip(names, np.asarray(f(lay.start)).ravel(), strict=True))
+    bound = dict(zip(names, zip(lo, hi, strict=True), strict=True))
+    for n in LINK_NAMES:
+        key = f"{n} reaches its target by the cycle time"
+        assert g[key] == pytest.approx(site.baseline.profiles[n].end_time)
+        assert bound[key] == (-np.inf, 9.0)
+    # Tab. 2's limits as the start: the boom runs at its speed limit, the column does not.
+    assert g["boom speed within the machine's limit"] == pytest.approx(1.0)
+    assert g["column speed within the machine's limit"] == pytest.approx(30 / 40)
     # column starts at 1 s, the boom ends at 3.75 s: the rule is violated by 3.25 s.
-    assert names[4] == "column starts after boom ends"
-    assert g[4] == pytest.approx(1.0 - 3.75 - 0.5) and lo[4] == 0.0
+    key = "column starts after boom ends"
+    assert g[key] == pytest.approx(1.0 - 3.75 - 0.5) and bound[key] == (0.0, np.inf)
 
 
 def test_the_example_site_file_loads():
@@ -184,3 +189,19 @@ def test_the_example_site_file_loads():
     assert site.params["anchor_capacity_kN"] == pytest.approx(
         anchor_capacity_kN("norway_spruce", 0.4, 26.0, 1.0))
     assert site.rules[0].link == "column" and site.rules[0].after_end
+
+
+def test_limits_from_phases_and_their_jacobian():
+    from optimize.nlp import _limits_jacobian, limits_from_phases
+
+    d, ph = 0.9, np.array([1.2, 0.7, 0.4])
+    v, a, b = limits_from_phases(d, *ph)
+    tr = trapezoid(0.0, d, v, a, b)  # Ruckig's phases for these limits are these phases
+    assert (tr.acceleration_time, tr.steady_time, tr.braking_time) == pytest.approx(tuple(ph))
+    jac = _limits_jacobian(d, *ph)
+    for j in range(3):
+        h = np.zeros(3)
+        h[j] = 1e-7
+        fd = (np.array(limits_from_phases(d, *(ph + h)))
+              - np.array(limits_from_phases(d, *(ph - h)))) / 2e-7
+        np.testing.assert_allclose(jac[1:, j + 1], fd, rtol=1e-6)
