@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -13,7 +11,7 @@ from model.simulation import SimulationResult
 from model.simulation import simulate as _simulate
 from trajectories import MotionPlan, load_plan, plan_to_dict
 
-from .output import atomic_output_dir, progress_bar, provenance
+from .output import atomic_output_dir, progress_bar, provenance, write_json
 
 
 def simulate(config: str | Path | ParameterSet | None = None,
@@ -149,7 +147,7 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
     with atomic_output_dir(out_dir) as tmp:
         df.to_parquet(tmp / "timeseries.parquet", index=False)
         df.iloc[::every].to_csv(tmp / "timeseries.csv", index=False, float_format="%.9g")
-        (tmp / "summary.json").write_text(json.dumps(report, indent=2, default=_json) + "\n")
+        write_json(tmp / "summary.json", report)
         names = []
         if plots:
             from model.plotting import save_figures
@@ -206,16 +204,12 @@ def run_modes(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
     """Modal table of the linearised model and the RK4 step bound, as text."""
     import numpy as np
 
-    from model.modes import modal_analysis, rk4_amplification
+    from model.modes import parked_modes, rk4_amplification
     from model.simulation import compiled_integrator, parked_inputs
-    from model.statics import initial_state
 
     plan = plan if isinstance(plan, MotionPlan) else load_plan(plan)
     model, _ = compiled_integrator()
-    u0 = parked_inputs(plan)
-    init = initial_state(model, params, u0)
-    k = model.dynamics.constants(init.p)
-    modal = modal_analysis(model, init.x0, u0, k, 1.0 / params["friction_relaxation_time_s"])
+    _, _, modal = parked_modes(model, params, parked_inputs(plan))
     lines = [f"Modes of '{params.name}' at {params['slope_percent']:.1f} % slope, linearised at "
              "the initial equilibrium (crane in the plan's start pose)",
              f"{'f [Hz]':>9} {'zeta':>6}  dominant coordinates (share)"]
@@ -232,11 +226,3 @@ def run_modes(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
                  + ("stable" if dt <= bound else "UNSTABLE")
                  + f" (largest |R(h lambda)| = {worst:.6f})")
     return "\n".join(lines)
-
-
-def _json(o: Any) -> Any:
-    if isinstance(o, float) and not math.isfinite(o):
-        return str(o)
-    if hasattr(o, "item"):
-        return o.item()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

@@ -9,7 +9,6 @@ operation, up or down). Wheel lift-off is reported beside, not counted.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -146,15 +145,11 @@ def plot_envelope(table: pd.DataFrame, req: Requirements, title: str):
 
 def write_envelope(out_dir: Path, table: pd.DataFrame, req: Requirements, title: str,
                    plots: bool) -> None:
-    """envelope.csv and envelope.png, each written atomically."""
-    tmp = out_dir / ".envelope.csv.tmp"
-    table.to_csv(tmp, index=False)
-    os.replace(tmp, out_dir / "envelope.csv")
+    """envelope.csv and envelope.png into ``out_dir`` (the caller's temporary folder of
+    ``atomic_output_dir``, which makes the whole result appear at once)."""
+    table.to_csv(out_dir / "envelope.csv", index=False)
     if plots:
-        fig = plot_envelope(table, req, title)
-        tmp_png = out_dir / ".envelope.tmp.png"
-        fig.savefig(tmp_png, dpi=110)
-        os.replace(tmp_png, out_dir / "envelope.png")
+        plot_envelope(table, req, title).savefig(out_dir / "envelope.png", dpi=110)
 
 
 def boundary(table: pd.DataFrame) -> pd.DataFrame:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,7 +15,7 @@ from optimize.evaluate import BETA_KN, NLP_DT
 from optimize.profiles import SMOOTHING_WIDTH
 from trajectories import LINKS, MotionPlan, dumps_plan, plan_to_dict, setpoints_frame
 
-from .output import atomic_output_dir, provenance
+from .output import atomic_output_dir, provenance, write_json
 
 
 def site_inputs(site: Site) -> dict[str, Any]:
@@ -105,11 +103,11 @@ def run_optimization(site: Site, mode: str, out_dir: Path, *, plots: bool = True
                       "required_anchor_safety_factor": site.anchor_safety_factor,
                       "provenance": provenance(site_inputs(site))}
             with atomic_output_dir(out_dir) as tmp:
-                (tmp / "optimum.json").write_text(json.dumps(record, indent=2, default=_json))
+                write_json(tmp / "optimum.json", record)
             raise UnsafeResultError(f"infeasible site: {exc}") from None
     opt, check, base, record = res.optimum, res.check, res.baseline, res.record
     with atomic_output_dir(out_dir) as tmp:
-        (tmp / "optimum.json").write_text(json.dumps(record, indent=2, default=_json) + "\n")
+        write_json(tmp / "optimum.json", record)
         (tmp / "plan.json").write_text(dumps_plan(opt.plan))
         setpoints_frame(opt.plan, 100.0).to_csv(tmp / "plan.csv", index=False,
                                                 float_format="%.10g")
@@ -280,11 +278,3 @@ def _tension_figure(opt: Optimum, check: SimulationResult, base: SimulationResul
     ax.grid(alpha=0.3)
     ax.legend()
     return fig
-
-
-def _json(o: Any) -> Any:
-    if isinstance(o, float) and not math.isfinite(o):
-        return str(o)
-    if hasattr(o, "item"):
-        return o.item()
-    return str(o)

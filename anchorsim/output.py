@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import json
 import os
 import platform
 import shutil
@@ -61,6 +62,18 @@ def progress_bar(desc: str, unit: str, **kw: Any) -> Iterator[Any]:
             bar.refresh()
 
         yield progress
+
+
+def json_default(o: Any) -> Any:
+    """``json.dumps(default=...)`` for NumPy scalars; anything else is an error."""
+    if hasattr(o, "item"):
+        return o.item()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def write_json(path: Path, data: Any) -> None:
+    """An indented, newline-terminated JSON result file."""
+    path.write_text(json.dumps(data, indent=2, default=json_default) + "\n", encoding="utf-8")
 
 
 def provenance(inputs: dict[str, Any]) -> dict[str, Any]:

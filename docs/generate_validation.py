@@ -10,11 +10,10 @@ from pathlib import Path
 
 from anchorsim import __version__
 from model.harvester import G
-from model.modes import modal_analysis
+from model.modes import parked_modes
 from model.parameters import load_parameters
 from model.plotting import fig_rope_tension
 from model.simulation import compiled_integrator, parked_inputs, simulate
-from model.statics import initial_state
 from trajectories import load_plan
 
 DOCS = Path(__file__).parent
@@ -208,10 +207,7 @@ def main() -> None:
     ]
     model, _ = compiled_integrator()
     params = load_parameters("paper-fit")
-    u0 = parked_inputs(load_plan("paper"))
-    init = initial_state(model, params, u0)
-    modal = modal_analysis(model, init.x0, u0, model.dynamics.constants(init.p),
-                           1 / params["friction_relaxation_time_s"])
+    _, _, modal = parked_modes(model, params, parked_inputs(load_plan("paper")))
     paper_f = {"winch": "~1800", "rope_sag": "~1800 (rope)", "tree": "5300 / 440",
                "head_x": "~5000", "head_swing": "-"}
     for coord, f_paper in paper_f.items():

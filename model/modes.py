@@ -10,6 +10,8 @@ import numpy as np
 
 from .coordinates import COORDINATES, NQ
 from .harvester import HarvesterModel
+from .parameters import ParameterSet
+from .statics import InitialState, initial_state
 
 
 @dataclass(frozen=True)
@@ -63,6 +65,16 @@ def _jacobian_function(model: HarvesterModel) -> ca.Function:
     u = ca.SX.sym("u", rhs.sparsity_in(1).numel())
     k = ca.SX.sym("k", rhs.sparsity_in(2).numel())
     return ca.Function("A", [x, u, k], [ca.jacobian(rhs(x, u, k), x)])
+
+
+def parked_modes(model: HarvesterModel, params: ParameterSet,
+                 u0: np.ndarray) -> tuple[InitialState, np.ndarray, ModalAnalysis]:
+    """Initial equilibrium, the right-hand side's constants and the modes there (with the
+    slip relaxation rate of the parameters)."""
+    init = initial_state(model, params, u0)
+    k = model.dynamics.constants(init.p)
+    modal = modal_analysis(model, init.x0, u0, k, 1.0 / params["friction_relaxation_time_s"])
+    return init, k, modal
 
 
 def modal_analysis(model: HarvesterModel, x0: np.ndarray, u0: np.ndarray, k: np.ndarray,

@@ -13,13 +13,13 @@ import pandas as pd
 
 from trajectories import LINKS, MotionPlan, load_plan
 
-from .coordinates import COORDINATES, INDEX, NQ
+from .coordinates import COORDINATES, INDEX
 from .harvester import HarvesterModel, build_model
-from .integrate import BLOCK, DivergenceError, Integrator, build_integrator, integrate
-from .modes import ModalAnalysis, modal_analysis
+from .integrate import DivergenceError, Integrator, build_integrator, integrate
+from .modes import ModalAnalysis, parked_modes
 from .parameters import ParameterError, ParameterSet, load_parameters
 from .reference import TAB3
-from .statics import InitialState, initial_state
+from .statics import InitialState
 
 DEFAULT_DT = 1e-4  # [s] the paper's step
 
@@ -272,9 +272,7 @@ def simulate(
     model, integ = compiled_integrator(compile)
     inputs = plan_inputs(plan)
     u0 = parked_inputs(plan)
-    init = initial_state(model, params, u0)
-    k = model.dynamics.constants(init.p)
-    modal = modal_analysis(model, init.x0, u0, k, 1.0 / params["friction_relaxation_time_s"])
+    init, k, modal = parked_modes(model, params, u0)
     bound = modal.rk4_step_bound()
     if dt > bound:
         raise UnstableStepError(
@@ -315,4 +313,4 @@ def _nice_below(x: float) -> float:
     return 10.0 ** (e - 1)
 
 
-__all__ = ["BLOCK", "NQ", "SimulationResult", "UnstableStepError", "simulate"]
+__all__ = ["SimulationResult", "UnstableStepError", "parked_inputs", "plan_inputs", "simulate"]

@@ -26,7 +26,7 @@ import numpy as np
 
 from .coordinates import INDEX, NQ, NZ
 from .harvester import HarvesterModel
-from .parameters import KEYS, ParameterSet
+from .parameters import ParameterSet
 
 
 class EquilibriumError(RuntimeError):
@@ -180,28 +180,6 @@ def _newton(g: ca.Function, guess: np.ndarray, what: str) -> np.ndarray:
                            f"{np.max(np.abs(r)):.3g} N)")
 
 
-def no_slip_pretension(model: HarvesterModel, params: ParameterSet, u0: np.ndarray,
-                       tol_N: float = 10.0) -> float:
-    """Smallest pre-tension [N] at which no wheel slips when parked (bisection)."""
-    def slips(s_kN: float) -> bool:
-        init = initial_state(model, params.replace(pretension_kN=s_kN), u0)
-        return bool(np.max(init.friction_use) > 1.0)
-
-    # Below ~0.5 kN the rope sags metres under its own weight: start the search there.
-    lo, hi = 0.5, params["rope_breaking_force_kN"] * 0.999
-    if not slips(lo):
-        return lo * 1e3
-    if slips(hi):
-        return float("inf")
-    while (hi - lo) * 1e3 > tol_N:
-        mid = 0.5 * (lo + hi)
-        if slips(mid):
-            lo = mid
-        else:
-            hi = mid
-    return hi * 1e3
-
-
 def static_need(model: HarvesterModel, params: ParameterSet, u0: np.ndarray,
                 slope_percent: float | None = None) -> float:
     """Rope tension [N] the parked machine needs with every wheel at its friction limit.
@@ -236,5 +214,4 @@ def knee_slope(model: HarvesterModel, params: ParameterSet, u0: np.ndarray,
     return 0.5 * (lo + hi)
 
 
-__all__ = ["KEYS", "EquilibriumError", "InitialState", "initial_state", "knee_slope",
-           "no_slip_pretension", "static_need"]
+__all__ = ["EquilibriumError", "InitialState", "initial_state", "knee_slope", "static_need"]

@@ -19,7 +19,7 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
-from model.coordinates import INDEX, NQ
+from model.coordinates import INDEX
 from model.harvester import INTERNAL_KEYS, HarvesterModel
 from model.integrate import BLOCK
 from model.parameters import KEYS, ParameterSet
@@ -62,7 +62,7 @@ def opt_blocks(width: float = SMOOTHING_WIDTH, steps: int = BLOCK) -> OptBlocks:
         parts = [[], [], []]
         for i in range(4):
             t0, v, a, b, s0, s1 = (Ps[NPL * i + m] for m in range(NPL))
-            q, qd, qdd = _motion(Ts[0, j], s0, s1, t0, v, a, b, width)
+            q, qd, qdd = link_motion_expr(Ts[0, j], s0, s1, t0, v, a, b, width)
             for lst, val in zip(parts, (q, qd, qdd), strict=True):
                 lst.append(val)
         cols.append(ca.vertcat(*parts[0], *parts[1], *parts[2]))
@@ -80,14 +80,6 @@ def opt_blocks(width: float = SMOOTHING_WIDTH, steps: int = BLOCK) -> OptBlocks:
     fwd_c, _ = compile_function(fwd)
     rev_c, _ = compile_function(rev)
     return OptBlocks(fwd_c, rev_c, steps)
-
-
-def _motion(t, s0, s1, t0, v, a, b, width):
-    """``link_motion_expr`` with a symbolic start and end (a link may not move)."""
-    distance = ca.fabs(s1 - s0)
-    sign = ca.sign(s1 - s0)
-    q, qd, qdd = link_motion_expr(t, 0.0, 1.0, t0, v, a, b, width, distance=distance)
-    return s0 + sign * q, sign * qd, sign * qdd
 
 
 @dataclass(frozen=True)
@@ -127,6 +119,7 @@ class Evaluator:
         k_ty, k_gr = params.si("tyre_stiffness_y_N_m"), params.si("soil_stiffness_N_m")
         self.k_radial = k_ty * k_gr / (k_ty + k_gr)
         self.wheel_y = [INDEX[f"wheel{k + 1}_y"] for k in range(6)]
+        self._sensitivity: tuple[float, tuple[np.ndarray, float, float]] | None = None
 
     # --- forward
     def P(self, cand: Candidate) -> np.ndarray:
@@ -223,14 +216,23 @@ class Evaluator:
         gx0, gP, gk = self.reverse(run, *self.seeds(run, measure))
         if not with_pretension:
             return 0.0, gP
-        d = max(1.0, 1e-4 * cand.pretension)
-        lo, hi = self.initial(cand.pretension - d), self.initial(cand.pretension + d)
-        dx0 = (hi.x0 - lo.x0) / (2 * d)
-        dL = (hi.rope_rest_length - lo.rope_rest_length) / (2 * d)
+        dx0, dL, dslide = self.pretension_sensitivity(cand.pretension)
         g = float(gx0 @ dx0 + gk[self.i_rest] * dL)
         if measure == "slide_mm":
-            g += (hi.slide - lo.slide) / (2 * d) * 1e3
+            g += dslide * 1e3
         return g, gP
+
+    def pretension_sensitivity(self, pretension: float) -> tuple[np.ndarray, float, float]:
+        """d(x0), d(rope rest length), d(settling slide) per N of pre-tension: a central
+        difference of the statics, computed once per pre-tension for every measure."""
+        if self._sensitivity is None or self._sensitivity[0] != pretension:
+            d = max(1.0, 1e-4 * pretension)
+            lo, hi = self.initial(pretension - d), self.initial(pretension + d)
+            self._sensitivity = (pretension, (
+                (hi.x0 - lo.x0) / (2 * d),
+                (hi.rope_rest_length - lo.rope_rest_length) / (2 * d),
+                (hi.slide - lo.slide) / (2 * d)))
+        return self._sensitivity[1]
 
 
 def _lse(x: np.ndarray) -> float:
@@ -243,4 +245,4 @@ def _softmax(x: np.ndarray) -> np.ndarray:
     return e / e.sum()
 
 
-__all__ = ["NQ", "Candidate", "Evaluator", "opt_blocks"]
+__all__ = ["Candidate", "Evaluator", "opt_blocks"]

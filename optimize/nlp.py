@@ -14,7 +14,6 @@ its target by the cycle time, and the ordering rules. IPOPT with exact gradients
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -26,7 +25,7 @@ from model.simulation import parked_inputs
 from model.statics import static_need
 from trajectories import LINK_BY_NAME, LINK_NAMES, LinkMotion, MotionPlan
 
-from .evaluate import BETA_KN, Candidate, Evaluator, Run
+from .evaluate import Candidate, Evaluator, Run
 from .profiles import trapezoid
 from .site import Site
 
@@ -465,4 +464,4 @@ def export_plan(site: Site, cand: Candidate) -> MotionPlan:
                       name="optimum", description=plan.description)
 
 
-__all__ = ["BETA_KN", "InfeasibleSiteError", "Optimum", "layout", "math", "optimize_site"]
+__all__ = ["InfeasibleSiteError", "Optimum", "export_plan", "layout", "optimize_site"]

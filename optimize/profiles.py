@@ -43,11 +43,11 @@ class Trapezoid:
         return self.start_time + self.acceleration_time + self.steady_time + self.braking_time
 
 
-def phases(distance: float | ca.MX, v: float | ca.MX, a: float | ca.MX,
-           b: float | ca.MX, fmin=None):
+def phases(distance: float | ca.SX, v: float | ca.SX, a: float | ca.SX,
+           b: float | ca.SX):
     """Peak speed and phase durations of Ruckig's time-optimal trapezoid."""
-    fmin = fmin or (ca.fmin if isinstance(v, ca.MX | ca.SX) else min)
-    sqrt = ca.sqrt if isinstance(v, ca.MX | ca.SX) else math.sqrt
+    symbolic = isinstance(v, ca.MX | ca.SX)
+    fmin, sqrt = (ca.fmin, ca.sqrt) if symbolic else (min, math.sqrt)
     vp = fmin(v, sqrt(2 * distance * a * b / (a + b)))
     ta, tb = vp / a, vp / b
     tc = (distance - vp**2 / (2 * a) - vp**2 / (2 * b)) / vp
@@ -77,20 +77,15 @@ def _smoothed(x: ca.SX, w: float) -> tuple[ca.SX, ca.SX, ca.SX]:
     return tuple((hi[i + 1] - lo[i + 1]) / c for i in range(3))  # type: ignore[return-value]
 
 
-def link_motion_expr(t: ca.SX, start: float, end: float, t0: ca.SX, v: ca.SX, a: ca.SX,
-                     b: ca.SX, width: float = SMOOTHING_WIDTH,
-                     distance: ca.SX | None = None) -> tuple[ca.SX, ca.SX, ca.SX]:
+def link_motion_expr(t: ca.SX, start: ca.SX, end: ca.SX, t0: ca.SX, v: ca.SX, a: ca.SX,
+                     b: ca.SX, width: float = SMOOTHING_WIDTH) -> tuple[ca.SX, ca.SX, ca.SX]:
     """Smoothed (q, q', q'') at times ``t`` of a move from ``start`` to ``end``.
 
-    ``distance`` overrides ``|end - start|`` (symbolic moves, possibly of zero length).
+    ``start`` and ``end`` may be symbolic; a move of zero length stays at rest.
     """
-    if distance is None:
-        distance = abs(end - start)
-        if distance == 0:
-            zero = ca.SX.zeros(t.shape)
-            return zero + start, zero, zero
-    sign = 1.0 if end > start else -1.0
-    vp, ta, tc, tb = phases(distance, v, a, b)
+    distance = ca.fabs(end - start)
+    sign = ca.sign(end - start)
+    vp, ta, _, tb = phases(distance, v, a, b)
     # A zero-length move: every phase has zero length, and no 0/0 on the way.
     tc = ca.fmax(distance - vp**2 / (2 * a) - vp**2 / (2 * b), 0) / ca.fmax(vp, 1e-12)
     t1 = t0 + ta
