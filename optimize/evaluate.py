@@ -46,7 +46,11 @@ class OptBlocks:
 
 @cache
 def opt_blocks(width: float = SMOOTHING_WIDTH, steps: int = BLOCK) -> OptBlocks:
-    """Build (or load from the disk cache) the optimiser's blocks."""
+    """Build (or load from the disk cache) the optimiser's blocks.
+
+    The adjoint carries one direction per measure (``Evaluator.MEASURES``): one backward
+    sweep gives all three gradients at about twice the cost of one.
+    """
     from model.compiled import compile_function
 
     model, _ = compiled_integrator()
@@ -76,7 +80,7 @@ def opt_blocks(width: float = SMOOTHING_WIDTH, steps: int = BLOCK) -> OptBlocks:
     X, Y = full.mapaccum("steps", steps)(x0, T, ca.repmat(P, 1, steps), ca.repmat(k, 1, steps),
                                          ca.repmat(h, 1, steps))
     fwd = ca.Function(f"opt_block{steps}", [x0, T, P, k, h], [X, Y])
-    rev = fwd.reverse(1)
+    rev = fwd.reverse(len(Evaluator.MEASURES))
     fwd_c, _ = compile_function(fwd)
     rev_c, _ = compile_function(rev)
     return OptBlocks(fwd_c, rev_c, steps)
@@ -185,41 +189,47 @@ class Evaluator:
         return aX, aY
 
     def reverse(self, run: Run, aX: np.ndarray, aY: np.ndarray) -> tuple[np.ndarray, ...]:
-        """Adjoint sweep: gradients w.r.t. (x0, P, k)."""
+        """Adjoint sweep for ``m`` seed directions at once (``aX``: (m, n + 1, nx), ``aY``:
+        (m, n, ny), one per measure): gradients w.r.t. x0 (m, nx), P (m, nP), k (m, nk)."""
         B, h = self.blocks.steps, self.dt
         nb = -(-self.n // B)
-        nx = run.X.shape[1]
-        aXp = np.zeros((nb * B + 1, nx))
-        aXp[: self.n + 1] = aX
-        aYp = np.zeros((nb * B, aY.shape[1]))
-        aYp[: self.n] = aY
+        m, _, nx = aX.shape
+        ny = aY.shape[2]
+        aXp = np.zeros((m, nb * B + 1, nx))
+        aXp[:, : self.n + 1] = aX
+        aYp = np.zeros((m, nb * B, ny))
+        aYp[:, : self.n] = aY
         nodes = np.asarray(RK4.nodes)
         starts = run.X[:: B][:nb]  # state at each block start (X[b * B])
-        carry = np.zeros(nx)
-        gP = np.zeros_like(run.P)
-        gk = np.zeros_like(run.k)
-        empty_X, empty_Y = ca.DM(ca.Sparsity(nx, B)), ca.DM(ca.Sparsity(aY.shape[1], B))
+        carry = np.zeros((m, nx))
+        gP = np.zeros((m, run.P.size))
+        gk = np.zeros((m, run.k.size))
+        empty_X, empty_Y = ca.DM(ca.Sparsity(nx, B)), ca.DM(ca.Sparsity(ny, B))
         for b in reversed(range(nb)):
             T = ((b * B + np.arange(B)[:, None] + nodes[None, :]) * h).reshape(1, -1)
-            sX = aXp[b * B + 1 : (b + 1) * B + 1].T.copy()
-            sX[:, -1] += carry
-            out = self.blocks.reverse(starts[b], T, run.P, run.k, h, empty_X, empty_Y, sX,
-                                      aYp[b * B : (b + 1) * B].T)
-            carry = np.asarray(out[0]).ravel()
-            gP += np.asarray(out[2]).ravel()
-            gk += np.asarray(out[3]).ravel()
-        return carry + aXp[0], gP, gk
+            sX = aXp[:, b * B + 1 : (b + 1) * B + 1].transpose(0, 2, 1).copy()  # (m, nx, B)
+            sX[:, :, -1] += carry
+            sY = aYp[:, b * B : (b + 1) * B].transpose(0, 2, 1)
+            # CasADi stacks the directions side by side: (nx, m * B).
+            out = self.blocks.reverse(starts[b], T, run.P, run.k, h, empty_X, empty_Y,
+                                      np.hstack(list(sX)), np.hstack(list(sY)))
+            carry = np.asarray(out[0]).reshape(nx, m, order="F").T
+            gP += np.asarray(out[2]).reshape(-1, m, order="F").T
+            gk += np.asarray(out[3]).reshape(-1, m, order="F").T
+        return carry + aXp[:, 0], gP, gk
 
-    def gradient(self, cand: Candidate, run: Run, measure: str,
-                 with_pretension: bool = True) -> tuple[float, np.ndarray]:
-        """(d measure / d pretension [per N], d measure / d P)."""
-        gx0, gP, gk = self.reverse(run, *self.seeds(run, measure))
+    def gradients(self, cand: Candidate, run: Run,
+                  with_pretension: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Gradients of every measure (rows in ``MEASURES`` order): (d/d pretension [per N],
+        shape (3,); d/d P, shape (3, nP)), from one adjoint sweep."""
+        seeds = [self.seeds(run, measure) for measure in self.MEASURES]
+        gx0, gP, gk = self.reverse(run, np.stack([s[0] for s in seeds]),
+                                   np.stack([s[1] for s in seeds]))
         if not with_pretension:
-            return 0.0, gP
+            return np.zeros(len(self.MEASURES)), gP
         dx0, dL, dslide = self.pretension_sensitivity(cand.pretension)
-        g = float(gx0 @ dx0 + gk[self.i_rest] * dL)
-        if measure == "slide_mm":
-            g += dslide * 1e3
+        g = gx0 @ dx0 + gk[:, self.i_rest] * dL
+        g[self.MEASURES.index("slide_mm")] += dslide * 1e3
         return g, gP
 
     def pretension_sensitivity(self, pretension: float) -> tuple[np.ndarray, float, float]:

@@ -124,6 +124,26 @@ def gentle_start(site: Site, lay: Layout) -> np.ndarray:
     return np.clip(z, lay.lower, lay.upper)
 
 
+def screened_start(site: Site, lay: Layout, sim: _Simulation, incumbent: _Incumbent,
+                   band_kN: tuple[float, float], points: int = 5) -> np.ndarray:
+    """The gentle start at the pre-tension that violates the requirements least, among
+    ``points`` between the static need and the peak allowed (clipped to the winch's range);
+    a handful of simulations that tell IPOPT where the feasible side is."""
+    z = gentle_start(site, lay)
+    if not lay.free_pretension:
+        return z
+    lo = max(band_kN[0], lay.lower[0])
+    hi = min(band_kN[1], lay.upper[0])
+    best = None
+    for s in np.linspace(lo, hi, points) if hi > lo else [lo]:
+        zi = z.copy()
+        zi[0] = s
+        sc, _ = incumbent.score(zi, sim.run(zi))
+        if best is None or sc < best[0]:
+            best = (sc, zi)
+    return best[1]
+
+
 def candidate(lay: Layout, z: np.ndarray) -> Candidate:
     """Decision vector -> candidate (SI)."""
     z = np.asarray(z, dtype=float).ravel()
@@ -150,9 +170,10 @@ class _Simulation(ca.Callback):
     """[peak_kN, slide_mm, min_wheel_load_kN] of z, with an exact Jacobian."""
 
     def __init__(self, ev: Evaluator, lay: Layout, counter: dict[str, int],
-                 progress: Any = None) -> None:
+                 progress: Any = None, observer: Any = None) -> None:
         ca.Callback.__init__(self)
         self.ev, self.lay, self.counter, self.progress = ev, lay, counter, progress
+        self.observer = observer
         self._cache: tuple[np.ndarray, Run] | None = None
         self.construct("simulation", {"enable_fd": False})
 
@@ -173,6 +194,8 @@ class _Simulation(ca.Callback):
         if self._cache is None or not np.array_equal(self._cache[0], z):
             self.counter["simulations"] += 1
             self._cache = (z.copy(), self.ev.run(candidate(self.lay, z)))
+            if self.observer is not None:
+                self.observer(z, self._cache[1])
             if self.progress is not None:
                 self.progress(self.counter["simulations"], self._cache[1].measures)
         return self._cache[1]
@@ -221,19 +244,18 @@ class _SimulationJacobian(ca.Callback):
         run = self.sim.run(z)
         cand = candidate(lay, z)
         jac = np.zeros((3, len(lay.names)))
-        for r, measure in enumerate(Evaluator.MEASURES):
-            self.sim.counter["gradients"] += 1
-            g_s, g_p = ev.gradient(cand, run, measure, with_pretension=lay.free_pretension)
-            c = 0
-            if lay.free_pretension:
-                jac[r, 0] = g_s * 1e3  # per kN
-                c = 1
-            if lay.free_timing:
-                for n in lay.moving:
-                    i = LINK_NAMES.index(n) * 6
-                    dpz = _limits_jacobian(lay.distances[n], *z[c + 1 : c + 4])
-                    jac[r, c : c + 4] = g_p[i : i + 4] @ dpz
-                    c += 4
+        self.sim.counter["gradients"] += 1
+        g_s, g_p = ev.gradients(cand, run, with_pretension=lay.free_pretension)
+        c = 0
+        if lay.free_pretension:
+            jac[:, 0] = g_s * 1e3  # per kN
+            c = 1
+        if lay.free_timing:
+            for n in lay.moving:
+                i = LINK_NAMES.index(n) * 6
+                dpz = _limits_jacobian(lay.distances[n], *z[c + 1 : c + 4])
+                jac[:, c : c + 4] = g_p[:, i : i + 4] @ dpz
+                c += 4
         return jac
 
 
@@ -274,6 +296,36 @@ def _analytic_constraints(site: Site, lay: Layout, z: ca.MX) -> tuple[list, list
             hi.append(np.inf)
             names.append(f"{r.link} starts after {r.other} {'ends' if r.after_end else 'starts'}")
     return exprs, lo, hi, names
+
+
+def violation(g: np.ndarray, lbg: np.ndarray, ubg: np.ndarray) -> float:
+    """Sum of the constraint violations, each relative to its bound (at least 1)."""
+    return float(np.sum(np.maximum(g - ubg, 0) / np.maximum(1, np.abs(ubg)))
+                 + np.sum(np.maximum(lbg - g, 0) / np.maximum(1, np.abs(lbg))))
+
+
+FEASIBILITY_TOL = 1e-3  # summed relative violation accepted as feasible
+
+
+class _Incumbent:
+    """The best point any simulation has seen: IPOPT returns its last iterate, which after
+    an iteration limit may be worse than one it passed (feasible first, then lowest peak)."""
+
+    def __init__(self, analytic: ca.Function, lbg: np.ndarray, ubg: np.ndarray) -> None:
+        self.analytic, self.lbg, self.ubg = analytic, lbg, ubg
+        self.best: tuple[tuple, np.ndarray, np.ndarray] | None = None
+
+    def score(self, z: np.ndarray, run: Run) -> tuple[tuple, np.ndarray]:
+        m = run.measures
+        g = np.concatenate([[m["peak_kN"], m["slide_mm"], m["min_wheel_load_kN"]],
+                            np.asarray(self.analytic(z)).ravel()])
+        v = violation(g, self.lbg, self.ubg)
+        return (v > FEASIBILITY_TOL, v if v > FEASIBILITY_TOL else 0.0, m["peak_kN"]), g
+
+    def __call__(self, z: np.ndarray, run: Run) -> None:
+        sc, g = self.score(z, run)
+        if self.best is None or sc < self.best[0]:
+            self.best = (sc, z.copy(), g)
 
 
 @dataclass
@@ -375,22 +427,23 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
     t_start = time.perf_counter()
     u0 = parked_inputs(site.baseline)
     ev = Evaluator(site.params, site.links, site.cycle_time, u0)
-    check_statics(site, ev)
+    need = check_statics(site, ev)
     lay = layout(site, mode)
     counter = {"simulations": 0, "gradients": 0}
-    sim = _Simulation(ev, lay, counter, progress)
     base_run = ev.run(lay.fixed)
     cos_psi = _max_cos_psi(ev, base_run)
     limit, _ = peak_limit_kN(site, cos_psi)
     z = ca.MX.sym("z", len(lay.names))
-    y = sim(z)
     extra_g, extra_lo, extra_hi, extra_names = _analytic_constraints(site, lay, z)
-    g = ca.vertcat(y[0], y[1], y[2], *extra_g)
     wheel_lo = -np.inf if site.allow_wheel_lift_off else site.min_wheel_load_kN
-    lbg = [-np.inf, -site.slide_tolerance_mm, wheel_lo, *extra_lo]
-    ubg = [limit, site.slide_tolerance_mm, np.inf, *extra_hi]
+    lbg = np.array([-np.inf, -site.slide_tolerance_mm, wheel_lo, *extra_lo], dtype=float)
+    ubg = np.array([limit, site.slide_tolerance_mm, np.inf, *extra_hi], dtype=float)
     g_names = ["peak within the margins", "slide within the tolerance",
                "every wheel loaded", *extra_names]
+    incumbent = _Incumbent(ca.Function("analytic", [z], [ca.vertcat(*extra_g)]), lbg, ubg)
+    sim = _Simulation(ev, lay, counter, progress, incumbent)
+    y = sim(z)
+    g = ca.vertcat(y[0], y[1], y[2], *extra_g)
     opts = {
         "ipopt.hessian_approximation": "limited-memory",
         "ipopt.max_iter": max_iter,
@@ -404,23 +457,20 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
     }
     solver = ca.nlpsol("anchorsim", "ipopt", {"x": z, "f": y[0], "g": g}, opts)
     # Multi-start (the problem is not convex): the baseline, and for timing a gentle start
-    # spreading every move over the cycle; keep the feasible one with the lowest peak, else
-    # the least violating.
-    starts = [lay.start] + ([gentle_start(site, lay)] if lay.free_timing else [])
-    lbg_a, ubg_a = np.array(lbg, dtype=float), np.array(ubg, dtype=float)
-    best = None
+    # spreading every move over the cycle at the screened pre-tension that violates least.
+    # The answer is the best point seen (feasible first, then the lowest peak).
+    starts = [lay.start]
+    if lay.free_timing:
+        starts.append(screened_start(site, lay, sim, incumbent, (need, limit)))
     iterations = 0
+    statuses = []
     for x0 in starts:
-        sol = solver(x0=x0, lbx=lay.lower, ubx=lay.upper, lbg=lbg, ubg=ubg)
+        solver(x0=x0, lbx=lay.lower, ubx=lay.upper, lbg=lbg, ubg=ubg)
         stats = solver.stats()
         iterations += int(stats["iter_count"])
-        gv_i = np.asarray(sol["g"]).ravel()
-        viol = float(np.sum(np.maximum(gv_i - ubg_a, 0) / np.maximum(1, np.abs(ubg_a)))
-                     + np.sum(np.maximum(lbg_a - gv_i, 0) / np.maximum(1, np.abs(lbg_a))))
-        score = (viol > 1e-3, viol if viol > 1e-3 else 0.0, float(sol["f"]))
-        if best is None or score < best[0]:
-            best = (score, np.asarray(sol["x"]).ravel(), gv_i, stats)
-    _, z_opt, gv, stats = best
+        statuses.append(str(stats["return_status"]))
+    (infeasible, _, _), z_opt, gv = incumbent.best
+    feasible = not infeasible
     cand = candidate(lay, z_opt)
     run = sim.run(z_opt)
     active = [n for n, v, lo_, hi_ in zip(g_names, gv, lbg, ubg, strict=True)
@@ -430,11 +480,9 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
                for n, v, lo_, hi_, s in zip(lay.names, z_opt, lay.lower, lay.upper, span,
                                             strict=True)
                if min(abs(v - lo_), abs(v - hi_)) < 1e-4 * s]
-    feasible = (gv[0] <= limit * (1 + 1e-3) and abs(gv[1]) <= site.slide_tolerance_mm * 1.001
-                and gv[2] >= wheel_lo - 1e-3)
     return Optimum(
         candidate=cand, measures=run.measures, baseline_measures=base_run.measures,
-        success=bool(stats["success"]) and feasible, status=str(stats["return_status"]),
+        success=feasible, status=", ".join(statuses),
         iterations=iterations, wall_time_s=time.perf_counter() - t_start,
         simulations=counter["simulations"], gradients=counter["gradients"], active=active,
         peak_limit_kN=limit, plan=export_plan(site, cand),

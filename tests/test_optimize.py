@@ -61,7 +61,9 @@ def test_gradients_match_finite_differences(short_evaluator, measure):
     ev, timing = short_evaluator
     cand = Candidate(18e3, timing)
     run = ev.run(cand)
-    g_s, g_p = ev.gradient(cand, run, measure)
+    g_all, gp_all = ev.gradients(cand, run)  # one adjoint sweep, every measure
+    r = ev.MEASURES.index(measure)
+    g_s, g_p = g_all[r], gp_all[r]
     for link, j in (("boom", 0), ("boom", 1), ("column", 2), ("telescope", 3)):
         h = 1e-6 * max(1.0, abs(timing[link][j]))
         vals = []
