@@ -455,20 +455,27 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
         "print_time": False,
         "error_on_fail": False,
     }
-    solver = ca.nlpsol("anchorsim", "ipopt", {"x": z, "f": y[0], "g": g}, opts)
-    # Multi-start (the problem is not convex): the baseline, and for timing a gentle start
-    # spreading every move over the cycle at the screened pre-tension that violates least.
-    # The answer is the best point seen (feasible first, then the lowest peak).
-    starts = [lay.start]
-    if lay.free_timing:
-        starts.append(screened_start(site, lay, sim, incumbent, (need, limit)))
+    lowest_peak = ca.nlpsol("anchorsim", "ipopt", {"x": z, "f": y[0], "g": g}, opts)
     iterations = 0
     statuses = []
-    for x0 in starts:
+
+    def solve(solver: ca.Function, x0: np.ndarray) -> None:
+        nonlocal iterations
         solver(x0=x0, lbx=lay.lower, ubx=lay.upper, lbg=lbg, ubg=ubg)
         stats = solver.stats()
         iterations += int(stats["iter_count"])
         statuses.append(str(stats["return_status"]))
+
+    # Multi-start (the problem is not convex): the baseline, and for timing a gentle start
+    # spreading every move over the cycle at the screened pre-tension that violates least.
+    # The answer is the best point any simulation saw (feasible first, then the lowest
+    # peak). (A feasibility-only IPOPT phase from the least violating point was tried on
+    # the paper-fit baseline: 30 more iterations, no better point.)
+    starts = [lay.start]
+    if lay.free_timing:
+        starts.append(screened_start(site, lay, sim, incumbent, (need, limit)))
+    for x0 in starts:
+        solve(lowest_peak, x0)
     (infeasible, _, _), z_opt, gv = incumbent.best
     feasible = not infeasible
     cand = candidate(lay, z_opt)

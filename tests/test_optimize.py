@@ -207,3 +207,28 @@ def test_limits_from_phases_and_their_jacobian():
         fd = (np.array(limits_from_phases(d, *(ph + h)))
               - np.array(limits_from_phases(d, *(ph - h)))) / 2e-7
         np.testing.assert_allclose(jac[1:, j + 1], fd, rtol=1e-6)
+
+
+def test_the_incumbent_prefers_feasible_then_the_lowest_peak():
+    """IPOPT returns its last iterate; the answer is the best point seen."""
+    import casadi as ca
+
+    from optimize.nlp import _Incumbent, violation
+
+    z = ca.MX.sym("z", 1)
+    inc = _Incumbent(ca.Function("a", [z], [z]), np.array([-np.inf, -10, 0.5, 0.0]),
+                     np.array([20.0, 10, np.inf, 1.0]))
+
+    class FakeRun:
+        def __init__(self, peak, slide, wheel):
+            self.measures = {"peak_kN": peak, "slide_mm": slide, "min_wheel_load_kN": wheel}
+
+    inc(np.array([0.5]), FakeRun(15.0, 12.0, 1.0))  # slide 12 > 10: infeasible
+    inc(np.array([0.5]), FakeRun(19.0, 9.0, 1.0))  # feasible
+    inc(np.array([0.5]), FakeRun(14.0, 9.0, 0.2))  # lower peak but a wheel unloads
+    inc(np.array([2.0]), FakeRun(13.0, 9.0, 1.0))  # analytic constraint (<= 1) violated
+    assert inc.best[0] == (False, 0.0, 19.0)
+    inc(np.array([0.2]), FakeRun(18.0, -9.9, 3.0))
+    assert inc.best[0] == (False, 0.0, 18.0)
+    # Violations are relative to each bound: 12 mm against 10 mm is 0.2.
+    assert violation(np.array([12.0]), np.array([-10.0]), np.array([10.0])) == pytest.approx(0.2)

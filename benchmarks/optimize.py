@@ -1,0 +1,74 @@
+"""Benchmark: `anchorsim optimize` on the baseline sites.
+
+Prints, for the paper-fit baseline site (Tab. 1 with the fitted friction, Tab. 2's task,
+margins 2 and 2, slide <= 10 mm, every wheel loaded): wall time, IPOPT iterations,
+simulations and gradient sweeps, the peak rope tension before and after, and whether the
+requirements were met; the time the paper set takes to be diagnosed infeasible; and, as
+the reference measured in the same run, one simulation and one gradient sweep of the
+optimiser (so the wall time reads as a number of simulations).
+Target: under 2 minutes. Run: ``.venv/bin/python benchmarks/optimize.py [MAX_ITER]``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+# This file is called optimize.py: keep its folder off the path so that `import optimize`
+# finds the package, not this script.
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).parent.resolve()]
+
+from model.simulation import parked_inputs  # noqa: E402
+from optimize import InfeasibleSiteError, baseline_site, optimize_site  # noqa: E402
+from optimize.evaluate import Evaluator, opt_blocks  # noqa: E402
+from optimize.nlp import layout  # noqa: E402
+from optimize.site import Site  # noqa: E402
+
+
+def reference_costs(site: Site) -> tuple[float, float]:
+    """Best-of-3 wall time of one simulation and of one gradient sweep (3 measures)."""
+    ev = Evaluator(site.params, site.links, site.cycle_time, parked_inputs(site.baseline))
+    cand = layout(site, "both").fixed
+    sims, grads = [], []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        run = ev.run(cand)
+        sims.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        ev.gradients(cand, run)
+        grads.append(time.perf_counter() - t0)
+    return min(sims), min(grads)
+
+
+def main() -> None:
+    max_iter = int(sys.argv[1]) if len(sys.argv) > 1 else 30
+    t0 = time.perf_counter()
+    opt_blocks()
+    print(f"build + compile of the optimiser's blocks (or cache load): "
+          f"{time.perf_counter() - t0:.1f} s")
+    t0 = time.perf_counter()
+    try:
+        optimize_site(baseline_site("paper"))
+    except InfeasibleSiteError as exc:
+        print(f"paper: infeasible in {time.perf_counter() - t0:.1f} s: {exc}")
+    site = baseline_site("paper-fit")
+    t_sim, t_grad = reference_costs(site)
+    print(f"reference: one simulation {t_sim:.3f} s ({site.cycle_time:g} s at 0.5 ms), one "
+          f"gradient sweep of all three measures {t_grad:.3f} s = {t_grad / t_sim:.1f} "
+          "simulations")
+    for mode in ("pretension", "both"):
+        opt = optimize_site(site, mode, max_iter=max_iter)
+        m, b = opt.measures, opt.baseline_measures
+        print(f"paper-fit, {mode}: {opt.wall_time_s:.1f} s = {opt.wall_time_s / t_sim:.0f} "
+              f"simulations, {opt.iterations} iterations ({opt.status}), {opt.simulations} "
+              f"simulations, {opt.gradients} gradient sweeps; peak "
+              f"{b['true_peak_kN']:.2f} -> {m['true_peak_kN']:.2f} kN (allowed "
+              f"{opt.peak_limit_kN:.2f}), slide {b['slide_mm']:.1f} -> {m['slide_mm']:.1f} mm, "
+              f"smallest wheel load {b['true_min_wheel_load_kN']:.1f} -> "
+              f"{m['true_min_wheel_load_kN']:.1f} kN; requirements met: "
+              f"{opt.extra['feasible']}")
+
+
+if __name__ == "__main__":
+    main()
