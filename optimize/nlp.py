@@ -298,10 +298,9 @@ def _analytic_constraints(site: Site, lay: Layout, z: ca.MX) -> tuple[list, list
     return exprs, lo, hi, names
 
 
-def violation(g: np.ndarray, lbg: np.ndarray, ubg: np.ndarray) -> float:
-    """Sum of the constraint violations, each relative to its bound (at least 1)."""
-    return float(np.sum(np.maximum(g - ubg, 0) / np.maximum(1, np.abs(ubg)))
-                 + np.sum(np.maximum(lbg - g, 0) / np.maximum(1, np.abs(lbg))))
+def violation(g: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, scale: np.ndarray) -> float:
+    """Sum of the constraint violations, each relative to its scale."""
+    return float(np.sum((np.maximum(g - ubg, 0) + np.maximum(lbg - g, 0)) / scale))
 
 
 FEASIBILITY_TOL = 1e-3  # summed relative violation accepted as feasible
@@ -311,15 +310,16 @@ class _Incumbent:
     """The best point any simulation has seen: IPOPT returns its last iterate, which after
     an iteration limit may be worse than one it passed (feasible first, then lowest peak)."""
 
-    def __init__(self, analytic: ca.Function, lbg: np.ndarray, ubg: np.ndarray) -> None:
-        self.analytic, self.lbg, self.ubg = analytic, lbg, ubg
+    def __init__(self, analytic: ca.Function, lbg: np.ndarray, ubg: np.ndarray,
+                 scale: np.ndarray) -> None:
+        self.analytic, self.lbg, self.ubg, self.scale = analytic, lbg, ubg, scale
         self.best: tuple[tuple, np.ndarray, np.ndarray] | None = None
 
     def score(self, z: np.ndarray, run: Run) -> tuple[tuple, np.ndarray]:
         m = run.measures
         g = np.concatenate([[m["peak_kN"], m["slide_mm"], m["min_wheel_load_kN"]],
                             np.asarray(self.analytic(z)).ravel()])
-        v = violation(g, self.lbg, self.ubg)
+        v = violation(g, self.lbg, self.ubg, self.scale)
         return (v > FEASIBILITY_TOL, v if v > FEASIBILITY_TOL else 0.0, m["peak_kN"]), g
 
     def __call__(self, z: np.ndarray, run: Run) -> None:
@@ -440,7 +440,14 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
     ubg = np.array([limit, site.slide_tolerance_mm, np.inf, *extra_hi], dtype=float)
     g_names = ["peak within the margins", "slide within the tolerance",
                "every wheel loaded", *extra_names]
-    incumbent = _Incumbent(ca.Function("analytic", [z], [ca.vertcat(*extra_g)]), lbg, ubg)
+    # Violations are compared in units that mean the same to every requirement: the peak
+    # allowed, the slide tolerance, the mean wheel load at rest, the bound (at least 1).
+    wheel_mean = float(np.mean(-base_run.init.x0[ev.wheel_y] * ev.k_radial)) / 1e3
+    scale = np.array([limit, site.slide_tolerance_mm, wheel_mean,
+                      *np.maximum(1.0, np.abs(np.where(np.isfinite(extra_hi), extra_hi,
+                                                       extra_lo)))])
+    incumbent = _Incumbent(ca.Function("analytic", [z], [ca.vertcat(*extra_g)]), lbg, ubg,
+                           scale)
     sim = _Simulation(ev, lay, counter, progress, incumbent)
     y = sim(z)
     g = ca.vertcat(y[0], y[1], y[2], *extra_g)

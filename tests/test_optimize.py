@@ -217,7 +217,7 @@ def test_the_incumbent_prefers_feasible_then_the_lowest_peak():
 
     z = ca.MX.sym("z", 1)
     inc = _Incumbent(ca.Function("a", [z], [z]), np.array([-np.inf, -10, 0.5, 0.0]),
-                     np.array([20.0, 10, np.inf, 1.0]))
+                     np.array([20.0, 10, np.inf, 1.0]), np.array([20.0, 10, 28, 1]))
 
     class FakeRun:
         def __init__(self, peak, slide, wheel):
@@ -230,5 +230,9 @@ def test_the_incumbent_prefers_feasible_then_the_lowest_peak():
     assert inc.best[0] == (False, 0.0, 19.0)
     inc(np.array([0.2]), FakeRun(18.0, -9.9, 3.0))
     assert inc.best[0] == (False, 0.0, 18.0)
-    # Violations are relative to each bound: 12 mm against 10 mm is 0.2.
-    assert violation(np.array([12.0]), np.array([-10.0]), np.array([10.0])) == pytest.approx(0.2)
+    # Between infeasible points, the smaller violation in each requirement's own scale:
+    # 12 mm against 10 mm (scale 10 mm) is 0.2, a wheel at -5 kN (scale 28 kN) 0.2 too.
+    assert violation(np.array([12.0]), np.array([-10.0]), np.array([10.0]),
+                     np.array([10.0])) == pytest.approx(0.2)
+    assert violation(np.array([-5.0]), np.array([0.6]), np.array([np.inf]),
+                     np.array([28.0])) == pytest.approx(0.2)
