@@ -166,8 +166,14 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
         diagnosis.append(f"a wheel unloads to {kf['min_wheel_load_kN']:.1f} kN "
                          f"(< {site.min_wheel_load_kN:g} kN): the task's poses or speeds lift "
                          "it; accept lift-off or change the task")
+    if not opt.success and not diagnosis:
+        diagnosis.append("the best point found misses a requirement inside the optimiser "
+                         "(0.5 ms step): a machine limit, an ordering rule, or the slide or "
+                         "wheel loads by less than the re-simulation's resolution")
     return {
-        "status": "optimal" if opt.success and not diagnosis else "infeasible",
+        # "optimal": IPOPT converged; "feasible": every requirement holds at the best point
+        # found, but the iteration limit came first (a lower peak may exist).
+        "status": ("infeasible" if diagnosis else "optimal" if opt.converged else "feasible"),
         "feasible": not diagnosis,
         "diagnosis": diagnosis,
         "mode": opt.mode,

@@ -21,7 +21,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 from model.simulation import parked_inputs  # noqa: E402
 from optimize import InfeasibleSiteError, baseline_site, optimize_site  # noqa: E402
-from optimize.evaluate import Evaluator, opt_blocks  # noqa: E402
+from optimize.evaluate import Evaluator, opt_integrator  # noqa: E402
 from optimize.nlp import layout  # noqa: E402
 from optimize.site import Site  # noqa: E402
 
@@ -44,7 +44,7 @@ def reference_costs(site: Site) -> tuple[float, float]:
 def main() -> None:
     max_iter = int(sys.argv[1]) if len(sys.argv) > 1 else 30
     t0 = time.perf_counter()
-    opt_blocks()
+    opt_integrator()
     print(f"build + compile of the optimiser's blocks (or cache load): "
           f"{time.perf_counter() - t0:.1f} s")
     t0 = time.perf_counter()

@@ -26,11 +26,31 @@ class DivergenceError(RuntimeError):
 
 
 @dataclass(frozen=True)
+class Drive:
+    """How a block's per-stage input ``w`` becomes the model's raw inputs ``u = fn(w, d)``.
+
+    ``w`` (``nw`` numbers) is given at every stage time, ``d`` (``nd`` numbers) is constant
+    over the run and passed after the model's constants in ``k``. Without a drive, ``w`` is
+    ``u`` itself (sampled outside); the optimiser's drive computes the link motion from the
+    stage time (``w = t``) and the timing variables (``d``) inside the compiled block.
+    """
+
+    fn: Callable[[ca.SX, ca.SX], ca.SX]
+    nw: int
+    nd: int
+
+
+@dataclass(frozen=True)
 class Integrator:
-    """A compiled block of RK steps for one model, with the model's outputs per step."""
+    """A compiled block of RK steps for one model, with the model's outputs per step.
+
+    ``nu`` is the number of per-stage inputs the block takes (``w``) and ``nk`` the length
+    of its constant vector (the model's constants, then the drive's); ``adjoint`` is the
+    block's reverse-mode derivative with ``adjoint_directions`` seed directions, if built.
+    """
 
     block: ca.Function
-    step: ca.Function  # one step with its outputs: (x1, y1) = step(x0, U, k, h), SX
+    step: ca.Function  # one step with its outputs: (x1, y1) = step(x0, W, k, h), SX
     nx: int
     nu: int
     nk: int
@@ -38,46 +58,63 @@ class Integrator:
     steps: int
     nodes: tuple[float, ...]
     compiled: bool
+    adjoint: ca.Function | None = None
+    adjoint_directions: int = 0
 
 
 def build_integrator(dynamics: Dynamics, outputs: ca.Function, prescribed: ca.Function,
                      tableau: ButcherTableau = RK4, steps: int = BLOCK,
-                     compile: bool = True) -> Integrator:
+                     compile: bool = True, drive: Drive | None = None,
+                     name: str = "rk_block", adjoint_directions: int = 0) -> Integrator:
     """Compile (or load from the cache) a block of ``steps`` RK steps.
 
-    The block is ``(X, Y) = block(x0, U, k, h)``: ``U`` holds the raw inputs at every
-    stage time, mapped once per stage time by ``prescribed(u, p)`` to what the
-    right-hand side takes; ``X`` the states after each step and ``Y`` the outputs
-    ``outputs(x, u, p)`` there (``p`` = the leading entries of ``k``; ``u`` the raw inputs
-    at the step's end), so results need no second pass.
+    The block is ``(X, Y) = block(x0, W, k, h)``: ``W`` holds the per-stage inputs at every
+    stage time (the raw inputs, or what ``drive`` maps to them), mapped once per stage time
+    by ``prescribed(u, p)`` to what the right-hand side takes; ``X`` the states after each
+    step and ``Y`` the outputs ``outputs(x, u, p)`` there (``p`` = the leading entries of
+    ``k``; ``u`` the raw inputs at the step's end), so results need no second pass. With
+    ``adjoint_directions`` > 0 the block's adjoint is compiled too (``integrate_adjoint``).
     """
     rhs = dynamics.rhs
     step = rk_step(rhs, tableau)
     nx, nk = rhs.sparsity_in(0).numel(), rhs.sparsity_in(2).numel()
-    nu = prescribed.sparsity_in(0).numel()
+    nu_raw = prescribed.sparsity_in(0).numel()
     npar = outputs.sparsity_in(2).numel()
     ny = outputs.sparsity_out(0).numel()
     ns = len(tableau.nodes)
+    nw, nd = (drive.nw, drive.nd) if drive is not None else (nu_raw, 0)
     # One step with its input mapping and outputs as a single SX function, so that the
     # compiler sees straight-line code per step (the time loop itself is not unrolled).
-    xs, Us, ks, hs = (ca.SX.sym("x", nx), ca.SX.sym("U", nu, ns), ca.SX.sym("k", nk),
+    xs, Ws, ks, hs = (ca.SX.sym("x", nx), ca.SX.sym("W", nw, ns), ca.SX.sym("k", nk + nd),
                       ca.SX.sym("h"))
-    Up = ca.horzcat(*(prescribed(Us[:, j], ks[:npar]) for j in range(ns)))
-    x1 = step(xs, Up, ks, hs)
-    y1 = outputs(x1, Us[:, ns - 1], ks[:npar])  # the last node is the step's end (c = 1)
-    full = ca.Function("step_out", [xs, Us, ks, hs], [x1, y1], {"cse": True})
+    U = [drive.fn(Ws[:, j], ks[nk:]) if drive is not None else Ws[:, j] for j in range(ns)]
+    Up = ca.horzcat(*(prescribed(U[j], ks[:npar]) for j in range(ns)))
+    x1 = step(xs, Up, ks[:nk], hs)
+    y1 = outputs(x1, U[ns - 1], ks[:npar])  # the last node is the step's end (c = 1)
+    full = ca.Function(f"{name}_step", [xs, Ws, ks, hs], [x1, y1], {"cse": True})
     x0 = ca.MX.sym("x0", nx)
-    U = ca.MX.sym("U", nu, ns * steps)
-    k = ca.MX.sym("k", nk)
+    W = ca.MX.sym("W", nw, ns * steps)
+    k = ca.MX.sym("k", nk + nd)
     h = ca.MX.sym("h")
-    X, Y = full.mapaccum("steps", steps)(x0, U, ca.repmat(k, 1, steps),
+    X, Y = full.mapaccum("steps", steps)(x0, W, ca.repmat(k, 1, steps),
                                          ca.repmat(h, 1, steps))
-    block = ca.Function(f"rk_block{steps}", [x0, U, k, h], [X, Y], ["x0", "U", "k", "h"],
+    block = ca.Function(f"{name}{steps}", [x0, W, k, h], [X, Y], ["x0", "W", "k", "h"],
                         ["X", "Y"])
+    adjoint = block.reverse(adjoint_directions) if adjoint_directions else None
     compiled = False
     if compile:
         block, compiled = compile_function(block)
-    return Integrator(block, full, nx, nu, nk, ny, steps, tableau.nodes, compiled)
+        if adjoint is not None:
+            adjoint, _ = compile_function(adjoint)
+    return Integrator(block, full, nx, nw, nk + nd, ny, steps, tableau.nodes, compiled,
+                      adjoint, adjoint_directions)
+
+
+def stage_times(integ: Integrator, h: float, n_steps: int) -> np.ndarray:
+    """Every stage time of ``n_steps`` steps, padded to whole blocks, step by step."""
+    n_blocks = -(-n_steps // integ.steps)
+    return ((np.arange(n_blocks * integ.steps)[:, None] + np.asarray(integ.nodes)[None, :])
+            * h).ravel()
 
 
 def integrate(integ: Integrator, x0: np.ndarray, inputs: Callable[[np.ndarray], np.ndarray],
@@ -95,7 +132,7 @@ def integrate(integ: Integrator, x0: np.ndarray, inputs: Callable[[np.ndarray], 
     ``DivergenceError`` naming the time.
     """
     B = integ.steps
-    nodes = np.asarray(integ.nodes)
+    nodes = integ.nodes
     out = np.empty((n_steps + 1, integ.nx))
     out[0] = x0
     buf, run = integ.block.buffer()
@@ -111,9 +148,7 @@ def integrate(integ: Integrator, x0: np.ndarray, inputs: Callable[[np.ndarray], 
     buf.set_res(1, memoryview(yres))
     # All stage-time inputs in one vectorised call (padded to whole blocks), laid out as
     # the block wants them: per step, its stages' input columns (column-major).
-    n_blocks = -(-n_steps // B)
-    t_stage = (np.arange(n_blocks * B)[:, None] + nodes[None, :]) * h
-    U_all = inputs(t_stage.ravel())  # (steps * nodes, nu)
+    U_all = inputs(stage_times(integ, h, n_steps))  # (steps * nodes, nu)
     per_block = B * len(nodes)
     done = 0
     while done < n_steps:
@@ -136,3 +171,43 @@ def integrate(integ: Integrator, x0: np.ndarray, inputs: Callable[[np.ndarray], 
         if progress is not None:
             progress(done)
     return out, outy
+
+
+def integrate_adjoint(integ: Integrator, X: np.ndarray, inputs: Callable[[np.ndarray], np.ndarray],
+                      k: np.ndarray, h: float, aX: np.ndarray, aY: np.ndarray,
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Reverse-mode sweep through a run of ``integrate``: gradients w.r.t. ``x0`` and ``k``.
+
+    ``X`` are the run's states (``(n + 1, nx)``); ``aX`` (``(m, n + 1, nx)``) and ``aY``
+    (``(m, n, ny)``) the derivatives of ``m`` scalar functions of the states and outputs
+    (``m = integ.adjoint_directions``). Blocks are swept backwards from the end, each
+    recomputed from its stored start state inside the adjoint (two-level checkpointing).
+    Returns ``(m, nx)`` and ``(m, nk)``.
+    """
+    if integ.adjoint is None:
+        raise ValueError("this integrator was built without an adjoint")
+    B, m = integ.steps, integ.adjoint_directions
+    n = X.shape[0] - 1
+    if aX.shape != (m, n + 1, integ.nx) or aY.shape != (m, n, integ.ny):
+        raise ValueError(f"seeds must be ({m}, {n + 1}, {integ.nx}) and ({m}, {n}, {integ.ny})")
+    nb = -(-n // B)
+    aXp = np.zeros((m, nb * B + 1, integ.nx))
+    aXp[:, : n + 1] = aX
+    aYp = np.zeros((m, nb * B, integ.ny))
+    aYp[:, :n] = aY
+    W = inputs(stage_times(integ, h, n))
+    per_block = B * len(integ.nodes)
+    carry = np.zeros((m, integ.nx))
+    gk = np.zeros((m, integ.nk))
+    empty_X, empty_Y = ca.DM(ca.Sparsity(integ.nx, B)), ca.DM(ca.Sparsity(integ.ny, B))
+    for b in reversed(range(nb)):
+        w = W[b * per_block : (b + 1) * per_block].T
+        sX = aXp[:, b * B + 1 : (b + 1) * B + 1].transpose(0, 2, 1).copy()  # (m, nx, B)
+        sX[:, :, -1] += carry
+        sY = aYp[:, b * B : (b + 1) * B].transpose(0, 2, 1)
+        # CasADi stacks the seed directions side by side: (nx, m * B).
+        out = integ.adjoint(X[b * B], w, k, h, empty_X, empty_Y, np.hstack(list(sX)),
+                            np.hstack(list(sY)))
+        carry = np.asarray(out[0]).reshape(integ.nx, m, order="F").T
+        gk += np.asarray(out[2]).reshape(-1, m, order="F").T
+    return carry + aXp[:, 0], gk

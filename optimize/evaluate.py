@@ -21,9 +21,8 @@ import numpy as np
 
 from model.coordinates import INDEX
 from model.harvester import INTERNAL_KEYS, HarvesterModel
-from model.integrate import BLOCK
+from model.integrate import Drive, Integrator, build_integrator, integrate, integrate_adjoint
 from model.parameters import KEYS, ParameterSet
-from model.rk import RK4, rk_step
 from model.simulation import compiled_integrator
 from model.statics import InitialState, initial_state
 from trajectories import LINK_NAMES
@@ -35,55 +34,34 @@ BETA_KN = 50.0  # [1/kN] sharpness of the smooth max/min (gap <= ln(n) / beta)
 NPL = 6  # per link: start time, speed, acceleration, braking, start, end (SI)
 
 
-@dataclass(frozen=True, eq=False)
-class OptBlocks:
-    """Compiled forward block and its adjoint, with the link motion computed inside."""
+def _link_drive(width: float) -> Drive:
+    """Raw link inputs ``[q; q'; q'']`` at time ``w = t`` from the timing ``d = P``."""
 
-    forward: ca.Function  # (x0, T[1x3B], P[24], k, h) -> (X[80xB], Y[ny x B])
-    reverse: ca.Function
-    steps: int
+    def fn(w: ca.SX, d: ca.SX) -> ca.SX:
+        parts: list[list[ca.SX]] = [[], [], []]
+        for i in range(len(LINK_NAMES)):
+            t0, v, a, b, s0, s1 = (d[NPL * i + m] for m in range(NPL))
+            for lst, val in zip(parts, link_motion_expr(w[0], s0, s1, t0, v, a, b, width),
+                                strict=True):
+                lst.append(val)
+        return ca.vertcat(*parts[0], *parts[1], *parts[2])
+
+    return Drive(fn, 1, NPL * len(LINK_NAMES))
 
 
 @cache
-def opt_blocks(width: float = SMOOTHING_WIDTH, steps: int = BLOCK) -> OptBlocks:
-    """Build (or load from the disk cache) the optimiser's blocks.
-
-    The adjoint carries one direction per measure (``Evaluator.MEASURES``): one backward
-    sweep gives all three gradients at about twice the cost of one.
-    """
-    from model.compiled import compile_function
-
+def opt_integrator(width: float = SMOOTHING_WIDTH) -> Integrator:
+    """The optimiser's compiled block (link motion inside) and its adjoint with one
+    direction per measure (``Evaluator.MEASURES``): one backward sweep gives all three
+    gradients at about twice the cost of one. Built once, then loaded from the disk cache."""
     model, _ = compiled_integrator()
-    rhs, outputs, prescribed = model.dynamics.rhs, model.outputs, model.prescribed
-    step = rk_step(rhs, RK4)
-    nx, nk = rhs.sparsity_in(0).numel(), rhs.sparsity_in(2).numel()
-    npar = outputs.sparsity_in(2).numel()
-    ns = len(RK4.nodes)
-    xs, Ts, Ps, ks, hs = (ca.SX.sym("x", nx), ca.SX.sym("T", 1, ns), ca.SX.sym("P", NPL * 4),
-                          ca.SX.sym("k", nk), ca.SX.sym("h"))
-    cols = []
-    for j in range(ns):
-        parts = [[], [], []]
-        for i in range(4):
-            t0, v, a, b, s0, s1 = (Ps[NPL * i + m] for m in range(NPL))
-            q, qd, qdd = link_motion_expr(Ts[0, j], s0, s1, t0, v, a, b, width)
-            for lst, val in zip(parts, (q, qd, qdd), strict=True):
-                lst.append(val)
-        cols.append(ca.vertcat(*parts[0], *parts[1], *parts[2]))
-    U = ca.horzcat(*cols)
-    Up = ca.horzcat(*(prescribed(U[:, j], ks[:npar]) for j in range(ns)))
-    x1 = step(xs, Up, ks, hs)
-    y1 = outputs(x1, U[:, ns - 1], ks[:npar])
-    full = ca.Function("opt_step", [xs, Ts, Ps, ks, hs], [x1, y1], {"cse": True})
-    x0, T, P, k, h = (ca.MX.sym("x0", nx), ca.MX.sym("T", 1, ns * steps), ca.MX.sym("P", NPL * 4),
-                      ca.MX.sym("k", nk), ca.MX.sym("h"))
-    X, Y = full.mapaccum("steps", steps)(x0, T, ca.repmat(P, 1, steps), ca.repmat(k, 1, steps),
-                                         ca.repmat(h, 1, steps))
-    fwd = ca.Function(f"opt_block{steps}", [x0, T, P, k, h], [X, Y])
-    rev = fwd.reverse(len(Evaluator.MEASURES))
-    fwd_c, _ = compile_function(fwd)
-    rev_c, _ = compile_function(rev)
-    return OptBlocks(fwd_c, rev_c, steps)
+    return build_integrator(model.dynamics, model.outputs, model.prescribed,
+                            drive=_link_drive(width), name="opt_block",
+                            adjoint_directions=len(Evaluator.MEASURES))
+
+
+def _stage_time(t: np.ndarray) -> np.ndarray:
+    return t[:, None]
 
 
 @dataclass(frozen=True)
@@ -114,7 +92,7 @@ class Evaluator:
     def __init__(self, params: ParameterSet, links: dict, duration: float, u0: np.ndarray,
                  dt: float = NLP_DT, width: float = SMOOTHING_WIDTH) -> None:
         self.model: HarvesterModel = compiled_integrator()[0]
-        self.blocks = opt_blocks(width)
+        self.integ = opt_integrator(width)
         self.params, self.links, self.u0 = params, links, u0
         self.dt = dt
         self.n = round(duration / dt)
@@ -141,21 +119,8 @@ class Evaluator:
         init = self.initial(cand.pretension)
         k = self.model.dynamics.constants(init.p)
         P = self.P(cand)
-        B, h = self.blocks.steps, self.dt
-        nb = -(-self.n // B)
-        X = np.empty((nb * B + 1, init.x0.size))
-        X[0] = init.x0
-        Y = np.empty((nb * B, self.model.outputs.sparsity_out(0).numel()))
-        nodes = np.asarray(RK4.nodes)
-        x = init.x0
-        for b in range(nb):
-            T = ((b * B + np.arange(B)[:, None] + nodes[None, :]) * h).reshape(1, -1)
-            Xb, Yb = self.blocks.forward(x, T, P, k, h)
-            Xb, Yb = np.asarray(Xb), np.asarray(Yb)
-            X[b * B + 1 : (b + 1) * B + 1] = Xb.T
-            Y[b * B : (b + 1) * B] = Yb.T
-            x = Xb[:, -1]
-        X, Y = X[: self.n + 1], Y[: self.n]
+        X, Y = integrate(self.integ, init.x0, _stage_time, np.concatenate([k, P]), self.dt,
+                         self.n)
         return Run(init, k, P, X, Y, self._measures(init, X, Y))
 
     def _measures(self, init: InitialState, X: np.ndarray, Y: np.ndarray) -> dict[str, float]:
@@ -188,43 +153,16 @@ class Evaluator:
             raise KeyError(measure)
         return aX, aY
 
-    def reverse(self, run: Run, aX: np.ndarray, aY: np.ndarray) -> tuple[np.ndarray, ...]:
-        """Adjoint sweep for ``m`` seed directions at once (``aX``: (m, n + 1, nx), ``aY``:
-        (m, n, ny), one per measure): gradients w.r.t. x0 (m, nx), P (m, nP), k (m, nk)."""
-        B, h = self.blocks.steps, self.dt
-        nb = -(-self.n // B)
-        m, _, nx = aX.shape
-        ny = aY.shape[2]
-        aXp = np.zeros((m, nb * B + 1, nx))
-        aXp[:, : self.n + 1] = aX
-        aYp = np.zeros((m, nb * B, ny))
-        aYp[:, : self.n] = aY
-        nodes = np.asarray(RK4.nodes)
-        starts = run.X[:: B][:nb]  # state at each block start (X[b * B])
-        carry = np.zeros((m, nx))
-        gP = np.zeros((m, run.P.size))
-        gk = np.zeros((m, run.k.size))
-        empty_X, empty_Y = ca.DM(ca.Sparsity(nx, B)), ca.DM(ca.Sparsity(ny, B))
-        for b in reversed(range(nb)):
-            T = ((b * B + np.arange(B)[:, None] + nodes[None, :]) * h).reshape(1, -1)
-            sX = aXp[:, b * B + 1 : (b + 1) * B + 1].transpose(0, 2, 1).copy()  # (m, nx, B)
-            sX[:, :, -1] += carry
-            sY = aYp[:, b * B : (b + 1) * B].transpose(0, 2, 1)
-            # CasADi stacks the directions side by side: (nx, m * B).
-            out = self.blocks.reverse(starts[b], T, run.P, run.k, h, empty_X, empty_Y,
-                                      np.hstack(list(sX)), np.hstack(list(sY)))
-            carry = np.asarray(out[0]).reshape(nx, m, order="F").T
-            gP += np.asarray(out[2]).reshape(-1, m, order="F").T
-            gk += np.asarray(out[3]).reshape(-1, m, order="F").T
-        return carry + aXp[:, 0], gP, gk
-
     def gradients(self, cand: Candidate, run: Run,
                   with_pretension: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Gradients of every measure (rows in ``MEASURES`` order): (d/d pretension [per N],
         shape (3,); d/d P, shape (3, nP)), from one adjoint sweep."""
         seeds = [self.seeds(run, measure) for measure in self.MEASURES]
-        gx0, gP, gk = self.reverse(run, np.stack([s[0] for s in seeds]),
-                                   np.stack([s[1] for s in seeds]))
+        gx0, gkP = integrate_adjoint(self.integ, run.X, _stage_time,
+                                     np.concatenate([run.k, run.P]), self.dt,
+                                     np.stack([s[0] for s in seeds]),
+                                     np.stack([s[1] for s in seeds]))
+        gk, gP = gkP[:, : run.k.size], gkP[:, run.k.size :]
         if not with_pretension:
             return np.zeros(len(self.MEASURES)), gP
         dx0, dL, dslide = self.pretension_sensitivity(cand.pretension)
@@ -255,4 +193,4 @@ def _softmax(x: np.ndarray) -> np.ndarray:
     return e / e.sum()
 
 
-__all__ = ["Candidate", "Evaluator", "opt_blocks"]
+__all__ = ["Candidate", "Evaluator", "opt_integrator"]

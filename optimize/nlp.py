@@ -304,6 +304,7 @@ def violation(g: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, scale: np.ndarray
 
 
 FEASIBILITY_TOL = 1e-3  # summed relative violation accepted as feasible
+CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
 class _Incumbent:
@@ -335,8 +336,8 @@ class Optimum:
     candidate: Candidate
     measures: dict[str, float]
     baseline_measures: dict[str, float]
-    success: bool
-    status: str
+    success: bool  # every requirement holds at the point returned
+    status: str  # IPOPT's return status, per start
     iterations: int
     wall_time_s: float
     simulations: int
@@ -349,6 +350,7 @@ class Optimum:
     z: np.ndarray
     names: tuple[str, ...]
     extra: dict[str, Any] = field(default_factory=dict)
+    converged: bool = False  # some start met IPOPT's optimality tolerance
 
 
 def peak_limit_kN(site: Site, cos_psi: float = 1.0) -> tuple[float, str]:
@@ -464,7 +466,7 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
     }
     lowest_peak = ca.nlpsol("anchorsim", "ipopt", {"x": z, "f": y[0], "g": g}, opts)
     iterations = 0
-    statuses = []
+    statuses: list[str] = []
 
     def solve(solver: ca.Function, x0: np.ndarray) -> None:
         nonlocal iterations
@@ -497,6 +499,7 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
     return Optimum(
         candidate=cand, measures=run.measures, baseline_measures=base_run.measures,
         success=feasible, status=", ".join(statuses),
+        converged=any(st in CONVERGED for st in statuses),
         iterations=iterations, wall_time_s=time.perf_counter() - t_start,
         simulations=counter["simulations"], gradients=counter["gradients"], active=active,
         peak_limit_kN=limit, plan=export_plan(site, cand),
