@@ -236,3 +236,42 @@ def test_the_incumbent_prefers_feasible_then_the_lowest_peak():
                      np.array([10.0])) == pytest.approx(0.2)
     assert violation(np.array([-5.0]), np.array([0.6]), np.array([np.inf]),
                      np.array([28.0])) == pytest.approx(0.2)
+
+
+def test_timing_optimum_lowers_the_peak_and_keeps_the_machine_limits(tmp_path):
+    """Timing only (pre-tension fixed): the best plan found is gentler than the baseline,
+    every link within its machine limits and the cycle time, and it reproduces at 0.1 ms."""
+    site_file = tmp_path / "site.toml"
+    site_file.write_text(SMALL_TASK.replace("pretension_kN = 20", "pretension_kN = 12"))
+    out = tmp_path / "opt"
+    rc = main(["optimize", "--site", str(site_file), "--timing-only", "--no-plots",
+               "--max-iter", "8", "--out", str(out)])
+    rec = json.loads((out / "optimum.json").read_text())
+    assert rc == 0, rec["diagnosis"]
+    assert rec["status"] in ("optimal", "feasible")
+    assert rec["pretension_kN"] == pytest.approx(12.0)
+    assert rec["peak_rope_tension_kN"] < rec["baseline_peak_rope_tension_kN"] - 0.5
+    assert abs(rec["reproduction"]["relative_difference"]) < 0.01
+    site = load_site(site_file)
+    boom = rec["links"]["boom"]
+    assert boom["end_time_s"] <= site.cycle_time + 1e-9
+    lim = site.links["boom"]
+    assert boom["max_speed_deg_s"] <= lim.max_speed / DEG * (1 + 1e-3)
+    assert boom["max_acceleration_deg_s2"] <= lim.max_acceleration / DEG * (1 + 1e-3)
+    assert boom["max_braking_deg_s2"] <= lim.max_braking / DEG * (1 + 1e-3)
+
+
+def test_an_unreachable_requirement_is_diagnosed_not_claimed(tmp_path, capsys):
+    """A slide tolerance far below what the machine's elastic settling allows: exit 3, the
+    diagnosis names the slide, and the best plan found is still written for inspection."""
+    site_file = tmp_path / "site.toml"
+    site_file.write_text(SMALL_TASK.replace("slide_tolerance_mm = 10", "slide_tolerance_mm = 0.01"))
+    out = tmp_path / "opt"
+    rc = main(["optimize", "--site", str(site_file), "--pretension-only", "--no-plots",
+               "--max-iter", "5", "--out", str(out)])
+    assert rc == EXIT_UNSAFE
+    rec = json.loads((out / "optimum.json").read_text())
+    assert rec["status"] == "infeasible" and not rec["feasible"]
+    assert any("along the slope" in d for d in rec["diagnosis"])
+    assert (out / "plan.json").exists()
+    assert "no timing and pre-tension meets every requirement" in capsys.readouterr().err
