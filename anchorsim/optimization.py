@@ -157,15 +157,20 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
     moved = abs(kf["initial_slide_mm"]) + abs(kf["harvester_slide_mm"])
     if moved > site.slide_tolerance_mm * 1.01:
         diagnosis.append(f"the harvester moves {moved:.1f} mm along the slope at best "
-                         f"(> {site.slide_tolerance_mm:g} mm)")
+                         f"(> {site.slide_tolerance_mm:g} mm): a tolerance of {moved:.1f} mm, "
+                         "more pre-tension (with an anchor that takes it) or a longer cycle "
+                         "time would be needed")
     for n, link in links.items():
         if link["end_time_s"] > site.cycle_time * (1 + 1e-6):
             diagnosis.append(f"{n} reaches its target only at {link['end_time_s']:.2f} s "
                              f"(cycle time {site.cycle_time:g} s)")
     if not site.allow_wheel_lift_off and kf["min_wheel_load_kN"] < site.min_wheel_load_kN:
         diagnosis.append(f"a wheel unloads to {kf['min_wheel_load_kN']:.1f} kN "
-                         f"(< {site.min_wheel_load_kN:g} kN): the task's poses or speeds lift "
-                         "it; accept lift-off or change the task")
+                         f"(< {site.min_wheel_load_kN:g} kN) at best; at rest in the task's end "
+                         f"pose the lightest wheel carries "
+                         f"{opt.extra['end_pose_min_wheel_load_kN']:.1f} kN, so the motion "
+                         "must stay within that: give the task a longer cycle time, change its "
+                         "end pose, or accept lift-off (allow_wheel_lift_off = true)")
     if not opt.success and not diagnosis:
         diagnosis.append("the best point found misses a requirement inside the optimiser "
                          "(0.5 ms step): a machine limit, an ordering rule, or the slide or "

@@ -391,8 +391,7 @@ def check_statics(site: Site, ev: Evaluator) -> float:
                    f"{site.rope_safety_factor * floor:.1f} kN is needed")
         raise InfeasibleSiteError(msg, diag)
     if not site.allow_wheel_lift_off:
-        end = np.array([site.links[n].end for n in LINK_NAMES] + [0.0] * 8)
-        loads = _static_wheel_loads(ev, end)
+        loads = end_pose_wheel_loads(site, ev)
         if loads.min() < site.min_wheel_load_kN:
             k = int(np.argmin(loads))
             pose = ", ".join(f"{n} {site.links[n].end / LINK_BY_NAME[n].to_si:g} "
@@ -403,6 +402,11 @@ def check_statics(site: Site, ev: Evaluator) -> float:
                 "accept lift-off (allow_wheel_lift_off = true) or change the task",
                 {"end_pose_wheel_loads_kN": loads.tolist(), "limited_by": "wheel lift-off"})
     return need
+
+
+def end_pose_wheel_loads(site: Site, ev: Evaluator) -> np.ndarray:
+    """Wheel loads [kN] at rest with the crane in the task's end pose."""
+    return _static_wheel_loads(ev, np.array([site.links[n].end for n in LINK_NAMES] + [0.0] * 8))
 
 
 def _static_wheel_loads(ev: Evaluator, u: np.ndarray) -> np.ndarray:
@@ -505,7 +509,9 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
         peak_limit_kN=limit, plan=export_plan(site, cand),
         baseline_plan=export_plan(site, lay.fixed), mode=mode, z=z_opt,
         names=lay.names, extra={"feasible": feasible, "cos_psi_max": cos_psi,
-                                "starts": len(starts)},
+                                "starts": len(starts),
+                                "end_pose_min_wheel_load_kN":
+                                    float(end_pose_wheel_loads(site, ev).min())},
     )
 
 
