@@ -5,12 +5,13 @@ margins 2 and 2, slide <= 10 mm, every wheel loaded): wall time, IPOPT iteration
 simulations and gradient sweeps, the peak rope tension before and after, and whether the
 requirements were met; the time the paper set takes to be diagnosed infeasible; and, as
 the reference measured in the same run, one simulation and one gradient sweep of the
-optimiser (so the wall time reads as a number of simulations).
+optimiser (so the wall time reads as a number of simulations), and the peak memory.
 Target: under 2 minutes. Run: ``.venv/bin/python benchmarks/optimize.py [MAX_ITER]``.
 """
 
 from __future__ import annotations
 
+import resource
 import sys
 import time
 from pathlib import Path
@@ -68,6 +69,8 @@ def main() -> None:
               f"smallest wheel load {b['true_min_wheel_load_kN']:.1f} -> "
               f"{m['true_min_wheel_load_kN']:.1f} kN; requirements met: "
               f"{opt.extra['feasible']}")
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"peak memory of this process: {rss:.0f} MB")
 
 
 if __name__ == "__main__":
