@@ -133,44 +133,40 @@ def integrate(integ: Integrator, x0: np.ndarray, inputs: Callable[[np.ndarray], 
     """
     B = integ.steps
     nodes = integ.nodes
-    out = np.empty((n_steps + 1, integ.nx))
+    n_blocks = -(-n_steps // B)
+    # The block writes its states straight into the result: its (nx, B) column-major
+    # output is the C-ordered (B, nx) rows of ``out`` (padded to whole blocks).
+    out = np.empty((n_blocks * B + 1, integ.nx))
     out[0] = x0
+    outy = np.empty((n_blocks * B, integ.ny))
     buf, run = integ.block.buffer()
-    xin = np.ascontiguousarray(x0, dtype=float)
     kin = np.ascontiguousarray(k, dtype=float)
     hin = np.array([h])
-    res = np.empty(integ.nx * B)
-    yres = np.empty(integ.ny * B)
-    outy = np.empty((n_steps, integ.ny))
     buf.set_arg(2, memoryview(kin))
     buf.set_arg(3, memoryview(hin))
-    buf.set_res(0, memoryview(res))
-    buf.set_res(1, memoryview(yres))
     # All stage-time inputs in one vectorised call (padded to whole blocks), laid out as
     # the block wants them: per step, its stages' input columns (column-major).
-    U_all = inputs(stage_times(integ, h, n_steps))  # (steps * nodes, nu)
+    U_all = np.ascontiguousarray(inputs(stage_times(integ, h, n_steps)), dtype=float)
     per_block = B * len(nodes)
     done = 0
     while done < n_steps:
         n = min(B, n_steps - done)
         first = done * len(nodes)
-        u = np.ascontiguousarray(U_all[first : first + per_block]).ravel()
-        buf.set_arg(0, memoryview(xin))
-        buf.set_arg(1, memoryview(u))
+        buf.set_arg(0, memoryview(out[done]))
+        buf.set_arg(1, memoryview(U_all[first : first + per_block].reshape(-1)))
+        buf.set_res(0, memoryview(out[done + 1 : done + B + 1].reshape(-1)))
+        buf.set_res(1, memoryview(outy[done : done + B].reshape(-1)))
         run()
-        X = res.reshape((integ.nx, B), order="F").T
-        bad = ~np.isfinite(X[:n]).all(axis=1) | (np.abs(X[:n]).max(axis=1) > bound)
-        if bad.any():
+        X = out[done + 1 : done + n + 1]
+        if not np.isfinite(X).all() or np.abs(X).max() > bound:
+            bad = ~np.isfinite(X).all(axis=1) | (np.abs(X).max(axis=1) > bound)
             i = int(np.argmax(bad))
             what = "non-finite" if not np.isfinite(X[i]).all() else "unbounded"
             raise DivergenceError(f"the state became {what} at t = {(done + i + 1) * h:.4f} s")
-        out[done + 1 : done + n + 1] = X[:n]
-        outy[done : done + n] = yres.reshape((integ.ny, B), order="F").T[:n]
-        xin = np.ascontiguousarray(X[n - 1])
         done += n
         if progress is not None:
             progress(done)
-    return out, outy
+    return out[: n_steps + 1], outy[:n_steps]
 
 
 def integrate_adjoint(integ: Integrator, X: np.ndarray, inputs: Callable[[np.ndarray], np.ndarray],
