@@ -74,7 +74,7 @@ class Candidate:
 
 @dataclass
 class Run:
-    """One simulated candidate: block start states, outputs, measures."""
+    """One simulated candidate: its initial state, constants, timing, states, outputs, measures."""
 
     init: InitialState
     k: np.ndarray
