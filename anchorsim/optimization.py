@@ -253,6 +253,9 @@ def _plots(folder: Path, site: Site, opt: Optimum, check: SimulationResult,
     fig = _tension_figure(opt, check, base)
     fig.savefig(folder / "rope_tension_before_after.png", dpi=110)
     plt.close(fig)
+    fig = _requirements_figure(site, opt, check, base)
+    fig.savefig(folder / "requirements_before_after.png", dpi=110)
+    plt.close(fig)
     t = np.linspace(0, max(site.cycle_time, opt.plan.total_duration), 2000)
     sb, so = opt.baseline_plan.sample(t), opt.plan.sample(t)
     fig, axs = plt.subplots(2, 4, figsize=(15, 6), sharex=True, constrained_layout=True)
@@ -288,4 +291,35 @@ def _tension_figure(opt: Optimum, check: SimulationResult, base: SimulationResul
     ax.set_title("Rope tension before and after optimisation")
     ax.grid(alpha=0.3)
     ax.legend()
+    return fig
+
+
+def _requirements_figure(site: Site, opt: Optimum, check: SimulationResult,
+                         base: SimulationResult):
+    """Every requirement against time, before and after, with its limit."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axs = plt.subplots(3, 1, figsize=(9, 8), sharex=True, constrained_layout=True)
+    for res, label, lw in ((base, "baseline", 1.1), (check, "optimum", 1.4)):
+        loads = res.outputs[:, [res.output_names.index(f"wheel{k}_load_N") for k in range(1, 7)]]
+        axs[0].plot(res.time, res.rope_tension / 1e3, label=label, lw=lw)
+        axs[1].plot(res.time, (res.initial.slide + res.displacement("body_x")) * 1e3,
+                    label=label, lw=lw)
+        axs[2].plot(res.time, loads.min(axis=1) / 1e3, label=label, lw=lw)
+    axs[0].axhline(opt.peak_limit_kN, color="C3", ls="--", label="allowed by the margins")
+    axs[0].set_ylabel("rope tension [kN]")
+    axs[1].axhline(site.slide_tolerance_mm, color="C3", ls="--", label="tolerance (at the end)")
+    axs[1].axhline(-site.slide_tolerance_mm, color="C3", ls="--")
+    axs[1].set_ylabel("movement along the slope [mm]\n(incl. settling when parked)")
+    if not site.allow_wheel_lift_off:
+        axs[2].axhline(site.min_wheel_load_kN, color="C3", ls="--", label="required minimum")
+    axs[2].set_ylabel("smallest wheel load [kN]")
+    axs[2].set_xlabel("time [s]")
+    axs[0].set_title("Requirements before and after optimisation")
+    for a in axs:
+        a.grid(alpha=0.3)
+        a.legend(loc="best", fontsize=8)
     return fig

@@ -244,11 +244,13 @@ def test_timing_optimum_lowers_the_peak_and_keeps_the_machine_limits(tmp_path):
     site_file = tmp_path / "site.toml"
     site_file.write_text(SMALL_TASK.replace("pretension_kN = 20", "pretension_kN = 12"))
     out = tmp_path / "opt"
-    rc = main(["optimize", "--site", str(site_file), "--timing-only", "--no-plots",
-               "--max-iter", "8", "--out", str(out)])
+    rc = main(["optimize", "--site", str(site_file), "--timing-only", "--max-iter", "8",
+               "--out", str(out)])
     rec = json.loads((out / "optimum.json").read_text())
     assert rc == 0, rec["diagnosis"]
     assert rec["status"] in ("optimal", "feasible")
+    for png in ("rope_tension", "requirements", "link_profiles"):
+        assert (out / f"{png}_before_after.png").stat().st_size > 10_000
     assert rec["pretension_kN"] == pytest.approx(12.0)
     assert rec["peak_rope_tension_kN"] < rec["baseline_peak_rope_tension_kN"] - 0.5
     assert abs(rec["reproduction"]["relative_difference"]) < 0.01
