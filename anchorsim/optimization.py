@@ -27,6 +27,7 @@ def site_inputs(site: Site) -> dict[str, Any]:
         "anchor_capacity_source": site.anchor_capacity_source,
         "links": {n: {k: v for k, v in vars(lim).items()} for n, lim in site.links.items()},
         "cycle_time_s": site.cycle_time,
+        "settle_time_s": site.settle_time,
         "pretension_range_kN": list(site.pretension_range_kN),
         "required_rope_safety_factor": site.rope_safety_factor,
         "required_anchor_safety_factor": site.anchor_safety_factor,
@@ -75,10 +76,12 @@ def optimize_and_check(site: Site, mode: str, *, max_iter: int = 30,
     """Optimise and re-simulate the exported plan and the baseline at 0.1 ms."""
     opt = optimize_site(site, mode, max_iter=max_iter, progress=progress)
     params = site.params.replace(source="optimum", pretension_kN=opt.candidate.pretension / 1e3)
-    # Over the optimiser's horizon (the cycle time), at the model's full resolution.
-    check = simulate(params, opt.plan, dt=1e-4, duration=site.cycle_time)
+    # Over the optimiser's horizon (the cycle time and the settling after it), at the model's
+    # full resolution; the baseline over its own plan and the same settling.
+    check = simulate(params, opt.plan, dt=1e-4, duration=site.cycle_time + site.settle_time)
     base = simulate(site.params, opt.baseline_plan, dt=1e-4,
-                    duration=opt.baseline_plan.total_duration)
+                    duration=max(opt.baseline_plan.total_duration, site.cycle_time)
+                    + site.settle_time)
     return OptimizationResult(optimum_record(site, opt, check, base), opt, opt.plan, check, base)
 
 
@@ -121,9 +124,25 @@ def run_optimization(site: Site, mode: str, out_dir: Path, *, plots: bool = True
     return record
 
 
+def after_the_moves(site: Site, check: SimulationResult) -> dict[str, float] | None:
+    """Peak tension, smallest wheel load and movement along the slope in the settling time
+    after the cycle, when only the residual sway of the machine and the log is left."""
+    after = check.time > site.cycle_time
+    if not after.any():
+        return None
+    names = check.output_names
+    loads = check.outputs[:, [names.index(f"wheel{k}_load_N") for k in range(1, 7)]]
+    return {
+        "duration_s": site.settle_time,
+        "rope_tension_max_kN": float(check.rope_tension[after].max() / 1e3),
+        "min_wheel_load_kN": float(loads[after].min() / 1e3),
+        "harvester_slide_mm": float(check.displacement("body_x")[-1] * 1e3),
+    }
+
+
 def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
                    base: SimulationResult) -> dict[str, Any]:
-    """optimum.json content."""
+    """optimum.json content (figures over the cycle and the settling time after it)."""
     kf, bf = check.key_figures(), base.key_figures()
     nlp_peak = opt.measures["true_peak_kN"]
     links = {}
@@ -193,6 +212,7 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
         "harvester_slide_mm": kf["harvester_slide_mm"],
         "initial_slide_mm": kf["initial_slide_mm"],
         "min_wheel_load_kN": kf["min_wheel_load_kN"],
+        "after_the_moves": after_the_moves(site, check),
         "baseline": {k: bf[k] for k in ("rope_tension_max_kN", "rope_safety_factor_min",
                                         "anchor_safety_factor_min", "harvester_slide_mm",
                                         "min_wheel_load_kN")},
@@ -231,6 +251,13 @@ def format_optimum(r: dict[str, Any]) -> str:
         f"{r['harvester_slide_mm']:.1f} mm (+{r['initial_slide_mm']:.1f} mm settling when "
         f"parked); smallest wheel load {r['min_wheel_load_kN']:.1f} kN",
         "active: " + (", ".join(s["active_constraints"]) or "none"),
+    ]
+    a = r.get("after_the_moves")
+    if a is not None:
+        lines.append(f"{a['duration_s']:g} s after the cycle (crane at rest): peak "
+                     f"{a['rope_tension_max_kN']:.2f} kN, smallest wheel load "
+                     f"{a['min_wheel_load_kN']:.1f} kN, slide {a['harvester_slide_mm']:.1f} mm")
+    lines += [
         f"exported plan re-simulated at 0.1 ms: peak {r['reproduction']['resimulated_peak_kN']:.3f}"
         f" kN vs {r['reproduction']['nlp_peak_kN']:.3f} kN in the optimiser "
         f"({r['reproduction']['relative_difference']:+.2%})",
@@ -317,9 +344,10 @@ def _requirements_figure(site: Site, opt: Optimum, check: SimulationResult,
     if not site.allow_wheel_lift_off:
         axs[2].axhline(site.min_wheel_load_kN, color="C3", ls="--", label="required minimum")
     axs[2].set_ylabel("smallest wheel load [kN]")
-    axs[2].set_xlabel("time [s]")
+    axs[2].set_xlabel("time [s]  (dotted: the cycle time; after it the crane is at rest)")
     axs[0].set_title("Requirements before and after optimisation")
     for a in axs:
+        a.axvline(site.cycle_time, color="0.5", lw=0.8, ls=":")
         a.grid(alpha=0.3)
         a.legend(loc="best", fontsize=8)
     return fig

@@ -432,7 +432,8 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
     """
     t_start = time.perf_counter()
     u0 = parked_inputs(site.baseline)
-    ev = Evaluator(site.params, site.links, site.cycle_time, u0)
+    # The horizon runs past the cycle time: what a stop does after it counts too.
+    ev = Evaluator(site.params, site.links, site.cycle_time + site.settle_time, u0)
     need = check_statics(site, ev)
     lay = layout(site, mode)
     counter = {"simulations": 0, "gradients": 0}

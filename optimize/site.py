@@ -21,6 +21,7 @@ TOML, every name carrying its unit::
     pretension_max_kN = 40
     [task]
     cycle_time_s = 8.5            # default: the baseline plan's duration
+    settle_time_s = 2.0           # also judged: this long after the cycle (residual sway)
     [links.boom]                  # machine limits and the move, per link
     start_deg = 10, end_deg = 40, max_speed_deg_s = 10, ...
     [[task.rule]]                 # optional ordering
@@ -83,6 +84,10 @@ class Site:
         The plan to start from and compare against.
     cycle_time : float
         Every link must be at its target by then [s].
+    settle_time : float
+        How long after the cycle time the requirements are still judged [s]: with the crane
+        at rest the machine and the log still sway, and a hard stop just before the end
+        must not hide its consequences.
     pretension_range_kN : tuple[float, float]
     rope_safety_factor, anchor_safety_factor : float
         Required margins [n_r], [n_at].
@@ -97,6 +102,7 @@ class Site:
     baseline: MotionPlan
     cycle_time: float
     pretension_range_kN: tuple[float, float]
+    settle_time: float = 2.0
     rope_safety_factor: float = 2.0
     anchor_safety_factor: float = 2.0
     slide_tolerance_mm: float = 10.0
@@ -224,8 +230,9 @@ def site_from_mapping(data: dict[str, Any], source: str) -> Site:
 
     baseline = load_plan("paper")
     task = data.get("task", {})
-    _only(task, ("cycle_time_s", "rule"), f"{source} [task]")
+    _only(task, ("cycle_time_s", "settle_time_s", "rule"), f"{source} [task]")
     cycle = _num(task.get("cycle_time_s", baseline.total_duration), f"{source} [task] cycle_time_s")
+    settle = _num(task.get("settle_time_s", 2.0), f"{source} [task] settle_time_s", 0.0, False)
     links: dict[str, LinkLimits] = {}
     given = data.get("links", {})
     for name in given:
@@ -261,7 +268,7 @@ def site_from_mapping(data: dict[str, Any], source: str) -> Site:
                           _num(r.get("delay_s", 0.0), f"{where} delay_s", 0.0, False)))
     return Site(
         params=params, links=links, baseline=baseline, cycle_time=cycle,
-        pretension_range_kN=(lo, hi),
+        pretension_range_kN=(lo, hi), settle_time=settle,
         rope_safety_factor=_num(req.get("rope_safety_factor", 2.0), f"{source} rope_safety_factor"),
         anchor_safety_factor=_num(req.get("anchor_safety_factor", 2.0),
                                   f"{source} anchor_safety_factor"),

@@ -97,6 +97,7 @@ def test_anchor_capacity_model():
     ("[links.bom]\nmax_speed_deg_s = 5\n", "did you mean 'boom'"),
     ("[requirements]\nrope_safety_facto = 3\n", "did you mean 'rope_safety_factor'"),
     ("[[task.rule]]\nlink = 'column'\nstarts_after_end_of = 'arm'\n", "must name links"),
+    ("[task]\nsettle_time_s = -1\n", "settle_time_s: must be >= 0"),
 ])
 def test_bad_site_files(tmp_path, toml, needle):
     p = tmp_path / "site.toml"
@@ -253,6 +254,11 @@ def test_timing_optimum_lowers_the_peak_and_keeps_the_machine_limits(tmp_path):
         assert (out / f"{png}_before_after.png").stat().st_size > 10_000
     assert rec["pretension_kN"] == pytest.approx(12.0)
     assert rec["peak_rope_tension_kN"] < rec["baseline_peak_rope_tension_kN"] - 0.5
+    # Judged beyond the cycle too (the boom stops hard just before it, and the residual
+    # sway after the stop raised the tension above the in-cycle peak when it was not).
+    after = rec["after_the_moves"]
+    assert after["duration_s"] == 2.0
+    assert after["rope_tension_max_kN"] <= rec["peak_rope_tension_kN"] + 1e-9
     assert abs(rec["reproduction"]["relative_difference"]) < 0.01
     site = load_site(site_file)
     boom = rec["links"]["boom"]
