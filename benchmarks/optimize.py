@@ -29,7 +29,8 @@ from optimize.site import Site  # noqa: E402
 
 def reference_costs(site: Site) -> tuple[float, float]:
     """Best-of-3 wall time of one simulation and of one gradient sweep (3 measures)."""
-    ev = Evaluator(site.params, site.links, site.cycle_time, parked_inputs(site.baseline))
+    ev = Evaluator(site.params, site.links, site.cycle_time + site.settle_time,
+                   parked_inputs(site.baseline))
     cand = layout(site, "both").fixed
     sims, grads = [], []
     for _ in range(3):
@@ -55,7 +56,8 @@ def main() -> None:
         print(f"paper: infeasible in {time.perf_counter() - t0:.1f} s: {exc}")
     site = baseline_site("paper-fit")
     t_sim, t_grad = reference_costs(site)
-    print(f"reference: one simulation {t_sim:.3f} s ({site.cycle_time:g} s at 0.5 ms), one "
+    print(f"reference: one simulation {t_sim:.3f} s (the optimiser's horizon: "
+          f"{site.cycle_time:g} s cycle + {site.settle_time:g} s settling, at 0.5 ms), one "
           f"gradient sweep of all three measures {t_grad:.3f} s = {t_grad / t_sim:.1f} "
           "simulations")
     for mode in ("pretension", "both"):
