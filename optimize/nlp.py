@@ -8,8 +8,9 @@ operation as a smooth maximum (log-sum-exp, sharpness ``BETA_KN``; its gap to th
 maximum is reported). Constraints: the peak below what the rope and anchor margins allow
 (eqn. 17-18), the harvester's movement along the slope within the tolerance, every wheel
 loaded (a smooth minimum of the wheel loads, negative once one lifts off), every link at
-its target by the cycle time, and the ordering rules. IPOPT with exact gradients
-(``evaluate.py``) and a limited-memory Hessian.
+its target by the cycle time, and the ordering rules; judged over the cycle time and a
+settling time after it. IPOPT with exact gradients (``evaluate.py``) and a limited-memory
+Hessian, from two starts; the answer is the best point any simulation saw.
 """
 
 from __future__ import annotations
@@ -303,7 +304,7 @@ def violation(g: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, scale: np.ndarray
     return float(np.sum((np.maximum(g - ubg, 0) + np.maximum(lbg - g, 0)) / scale))
 
 
-FEASIBILITY_TOL = 1e-3  # summed relative violation accepted as feasible
+FEASIBILITY_TOL = 1e-3  # summed scaled violation still counted as feasible
 CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
