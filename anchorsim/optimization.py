@@ -130,8 +130,7 @@ def after_the_moves(site: Site, check: SimulationResult) -> dict[str, float] | N
     after = check.time > site.cycle_time
     if not after.any():
         return None
-    names = check.output_names
-    loads = check.outputs[:, [names.index(f"wheel{k}_load_N") for k in range(1, 7)]]
+    loads = check.wheel_loads
     return {
         "duration_s": site.settle_time,
         "rope_tension_max_kN": float(check.rope_tension[after].max() / 1e3),
@@ -331,7 +330,7 @@ def _requirements_figure(site: Site, opt: Optimum, check: SimulationResult,
 
     fig, axs = plt.subplots(3, 1, figsize=(9, 8), sharex=True, constrained_layout=True)
     for res, label, lw in ((base, "baseline", 1.1), (check, "optimum", 1.4)):
-        loads = res.outputs[:, [res.output_names.index(f"wheel{k}_load_N") for k in range(1, 7)]]
+        loads = res.wheel_loads
         axs[0].plot(res.time, res.rope_tension / 1e3, label=label, lw=lw)
         axs[1].plot(res.time, (res.initial.slide + res.displacement("body_x")) * 1e3,
                     label=label, lw=lw)

@@ -20,17 +20,15 @@ from pathlib import Path
 # finds the package, not this script.
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).parent.resolve()]
 
-from model.simulation import parked_inputs  # noqa: E402
 from optimize import InfeasibleSiteError, baseline_site, optimize_site  # noqa: E402
-from optimize.evaluate import Evaluator, opt_integrator  # noqa: E402
-from optimize.nlp import layout  # noqa: E402
+from optimize.evaluate import opt_integrator  # noqa: E402
+from optimize.nlp import layout, site_evaluator  # noqa: E402
 from optimize.site import Site  # noqa: E402
 
 
 def reference_costs(site: Site) -> tuple[float, float]:
     """Best-of-3 wall time of one simulation and of one gradient sweep (3 measures)."""
-    ev = Evaluator(site.params, site.links, site.cycle_time + site.settle_time,
-                   parked_inputs(site.baseline))
+    ev = site_evaluator(site)
     cand = layout(site, "both").fixed
     sims, grads = [], []
     for _ in range(3):

@@ -148,11 +148,16 @@ class SimulationResult:
         self._frame["df"] = df
         return df
 
+    @property
+    def wheel_loads(self) -> np.ndarray:
+        """Normal load of each wheel [N], shape (steps, 6); 0 once a wheel lifts off."""
+        return self.outputs[:, [self.output_names.index(f"wheel{k}_load_N") for k in range(1, 7)]]
+
     def key_figures(self) -> dict[str, float]:
         """The figures a sweep records, straight from the arrays (no table built)."""
         t = self.rope_tension * 1e-3
         ranges = oscillation_ranges(t)
-        loads = self.outputs[:, [self.output_names.index(f"wheel{k}_load_N") for k in range(1, 7)]]
+        loads = self.wheel_loads
         lift = self.output("boom_lifting_moment_N_m") * 1e-3
         return {
             "rope_tension_min_kN": float(t.min()),

@@ -103,6 +103,11 @@ class Evaluator:
         self.wheel_y = [INDEX[f"wheel{k + 1}_y"] for k in range(6)]
         self._sensitivity: tuple[float, tuple[np.ndarray, float, float]] | None = None
 
+    def tyre_loads_kN(self, X: np.ndarray) -> np.ndarray:
+        """Wheel loads [kN] from the tyre and soil compression of states ``X`` (..., nx):
+        negative, not zero, once a wheel lifts off, so a lift-off keeps a gradient."""
+        return -X[..., self.wheel_y] * self.k_radial / 1e3
+
     # --- forward
     def P(self, cand: Candidate) -> np.ndarray:
         rows = []
@@ -125,7 +130,7 @@ class Evaluator:
 
     def _measures(self, init: InitialState, X: np.ndarray, Y: np.ndarray) -> dict[str, float]:
         s = Y[:, self.i_tension] / 1e3
-        loads = -X[1:, self.wheel_y] * self.k_radial / 1e3  # < 0 once a wheel lifts off
+        loads = self.tyre_loads_kN(X[1:])
         return {
             "peak_kN": _lse(s),
             "slide_mm": (init.slide + X[-1, INDEX["body_x"]] - X[0, INDEX["body_x"]]) * 1e3,
@@ -146,7 +151,7 @@ class Evaluator:
             aX[-1, INDEX["body_x"]] += 1e3
             aX[0, INDEX["body_x"]] -= 1e3
         elif measure == "min_wheel_load_kN":
-            loads = -run.X[1:, self.wheel_y] * self.k_radial / 1e3
+            loads = self.tyre_loads_kN(run.X[1:])
             w = _softmax(-loads.ravel()).reshape(loads.shape)
             aX[1:, self.wheel_y] = w * (-self.k_radial / 1e3)
         else:

@@ -361,8 +361,19 @@ def peak_limit_kN(site: Site, cos_psi: float = 1.0) -> tuple[float, str]:
     return (rope, "rope") if rope <= anchor else (anchor, "anchor")
 
 
-def check_statics(site: Site, ev: Evaluator) -> float:
-    """The peak can never fall below what holds the machine: refuse a hopeless site."""
+def site_evaluator(site: Site) -> Evaluator:
+    """The optimiser's evaluator for ``site``: the parked baseline pose, and a horizon that
+    runs past the cycle time (what a stop does after it counts too)."""
+    return Evaluator(site.params, site.links, site.cycle_time + site.settle_time,
+                     parked_inputs(site.baseline))
+
+
+def check_statics(site: Site, ev: Evaluator) -> tuple[float, np.ndarray]:
+    """The peak can never fall below what holds the machine: refuse a hopeless site.
+
+    Returns the static rope need [kN] and the wheel loads at rest in the task's end pose
+    [kN] (``end_pose_wheel_loads``).
+    """
     need = static_need(ev.model, site.params, ev.u0) / 1e3
     floor = max(need, site.pretension_range_kN[0])
     limit, which = peak_limit_kN(site)
@@ -391,18 +402,17 @@ def check_statics(site: Site, ev: Evaluator) -> float:
                    f"rope with a breaking force of at least "
                    f"{site.rope_safety_factor * floor:.1f} kN is needed")
         raise InfeasibleSiteError(msg, diag)
-    if not site.allow_wheel_lift_off:
-        loads = end_pose_wheel_loads(site, ev)
-        if loads.min() < site.min_wheel_load_kN:
-            k = int(np.argmin(loads))
-            pose = ", ".join(f"{n} {site.links[n].end / LINK_BY_NAME[n].to_si:g} "
-                             f"{LINK_BY_NAME[n].unit}" for n in LINK_NAMES)
-            raise InfeasibleSiteError(
-                f"in the task's end pose ({pose}) wheel {k + 1} carries {loads[k]:.1f} kN at "
-                f"rest (< {site.min_wheel_load_kN:g} kN): no timing keeps every wheel loaded; "
-                "accept lift-off (allow_wheel_lift_off = true) or change the task",
-                {"end_pose_wheel_loads_kN": loads.tolist(), "limited_by": "wheel lift-off"})
-    return need
+    loads = end_pose_wheel_loads(site, ev)
+    if not site.allow_wheel_lift_off and loads.min() < site.min_wheel_load_kN:
+        k = int(np.argmin(loads))
+        pose = ", ".join(f"{n} {site.links[n].end / LINK_BY_NAME[n].to_si:g} "
+                         f"{LINK_BY_NAME[n].unit}" for n in LINK_NAMES)
+        raise InfeasibleSiteError(
+            f"in the task's end pose ({pose}) wheel {k + 1} carries {loads[k]:.1f} kN at "
+            f"rest (< {site.min_wheel_load_kN:g} kN): no timing keeps every wheel loaded; "
+            "accept lift-off (allow_wheel_lift_off = true) or change the task",
+            {"end_pose_wheel_loads_kN": loads.tolist(), "limited_by": "wheel lift-off"})
+    return need, loads
 
 
 def end_pose_wheel_loads(site: Site, ev: Evaluator) -> np.ndarray:
@@ -420,8 +430,7 @@ def _static_wheel_loads(ev: Evaluator, u: np.ndarray) -> np.ndarray:
     y = np.asarray(ev.model.outputs(init.x0, u, init.p)).ravel()
     idx = [ev.model.output_names.index(f"wheel{k + 1}_load_N") for k in range(6)]
     # A lifted wheel: report how far it would have to be pulled down, as a negative load.
-    comp = -init.x0[ev.wheel_y] * ev.k_radial
-    return np.minimum(y[idx], comp) / 1e3
+    return np.minimum(y[idx] / 1e3, ev.tyre_loads_kN(init.x0))
 
 
 def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
@@ -432,10 +441,8 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
     ``InfeasibleSiteError`` when statics alone rule the requirements out.
     """
     t_start = time.perf_counter()
-    u0 = parked_inputs(site.baseline)
-    # The horizon runs past the cycle time: what a stop does after it counts too.
-    ev = Evaluator(site.params, site.links, site.cycle_time + site.settle_time, u0)
-    need = check_statics(site, ev)
+    ev = site_evaluator(site)
+    need, end_loads = check_statics(site, ev)
     lay = layout(site, mode)
     counter = {"simulations": 0, "gradients": 0}
     base_run = ev.run(lay.fixed)
@@ -450,7 +457,7 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
                "every wheel loaded", *extra_names]
     # Violations are compared in units that mean the same to every requirement: the peak
     # allowed, the slide tolerance, the mean wheel load at rest, the bound (at least 1).
-    wheel_mean = float(np.mean(-base_run.init.x0[ev.wheel_y] * ev.k_radial)) / 1e3
+    wheel_mean = float(np.mean(ev.tyre_loads_kN(base_run.init.x0)))
     scale = np.array([limit, site.slide_tolerance_mm, wheel_mean,
                       *np.maximum(1.0, np.abs(np.where(np.isfinite(extra_hi), extra_hi,
                                                        extra_lo)))])
@@ -512,8 +519,7 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
         baseline_plan=export_plan(site, lay.fixed), mode=mode, z=z_opt,
         names=lay.names, extra={"feasible": feasible, "cos_psi_max": cos_psi,
                                 "starts": len(starts),
-                                "end_pose_min_wheel_load_kN":
-                                    float(end_pose_wheel_loads(site, ev).min())},
+                                "end_pose_min_wheel_load_kN": float(end_loads.min())},
     )
 
 
