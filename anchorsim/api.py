@@ -97,7 +97,7 @@ def optimize(site: str | Path | None = None, config: str | None = None, *,
 
 def safety_verdict(summary: dict[str, Any], required_rope: float, required_anchor: float,
                    min_wheel_load_kN: float = 0.0) -> dict[str, Any]:
-    """Eqn. 17-18 and lift-off: which requirement holds, and the verdict."""
+    """Eqn. 17-18, lift-off and tip-over: which requirement holds, and the verdict."""
     checks = {
         "rope_margin": {"required": required_rope,
                         "achieved": summary["rope_safety_factor"]["min"]},
@@ -109,6 +109,10 @@ def safety_verdict(summary: dict[str, Any], required_rope: float, required_ancho
     checks["rope_margin"]["ok"] = checks["rope_margin"]["achieved"] >= required_rope
     checks["anchor_margin"]["ok"] = checks["anchor_margin"]["achieved"] >= required_anchor
     checks["wheel_contact"]["ok"] = summary["min_wheel_load_kN"] > min_wheel_load_kN
+    tip = summary.get("tip_over")
+    checks["tip_over"] = {"ok": tip is None,
+                          "stability_margin_min": summary.get("stability_margin_min"),
+                          **({"description": tip["description"]} if tip else {})}
     return {"checks": checks, "safe": all(c["ok"] for c in checks.values())}
 
 
@@ -179,6 +183,8 @@ def format_summary(report: dict[str, Any]) -> str:
         f"harvester slide along the slope {report['harvester_slide_mm']:.1f} mm; smallest wheel "
         f"load {report['min_wheel_load_kN']:.1f} kN"
         + (" (a wheel lifts off)" if not s["wheel_contact"]["ok"] else ""),
+        *([f"TIPPED OVER: {report['tip_over']['description']} (the run stops there)"]
+          if report.get("tip_over") else []),
         "verdict: " + ("SAFE" if report["safety"]["safe"] else
                        "UNSAFE: " + _unsafe_reasons(report["safety"])),
     ]
@@ -196,6 +202,8 @@ def _unsafe_reasons(safety: dict[str, Any]) -> str:
                    f"{c['anchor_margin']['required']:g}")
     if not c["wheel_contact"]["ok"]:
         out.append("a wheel lifts off")
+    if not c["tip_over"]["ok"]:
+        out.append(c["tip_over"]["description"])
     return "; ".join(out)
 
 

@@ -2,10 +2,11 @@
 
 A component is a list of these; ``collect`` turns a list into the kinetic energy,
 potential energy, dissipation and generalised forces that ``lagrange.assemble`` needs.
-Kinetic energy is taken about the initial configuration (``q = 0``): the elastic
-displacements are small, so each mass point's velocity is ``J_q(0) q' + J_theta theta'``
-with the prescribed crane motion ``theta`` kept exact. This keeps the mass matrix
-constant, as in the paper's eqn. 5, without assuming it is diagonal.
+Kinematics are exact: each mass point's velocity is ``J_q(q) q' + J_theta(q) theta'``
+with the Jacobians at the current configuration, so a body that turns by tens of degrees
+or a pendulum that swings far keeps its true inertia. Where a position is linear in ``q``
+the mass matrix stays constant; the assembler inverts the constant blocks once per run
+and solves the configuration-dependent ones in the right-hand side.
 """
 
 from __future__ import annotations
@@ -45,11 +46,25 @@ class MassPoint:
 
 @dataclass(frozen=True)
 class Rotor:
-    """Rotational inertia about an axis whose angular rate is ``rate`` (e.g. ``q'_i``)."""
+    """Rotational inertia: ``T = sum_i inertia_i rate_i^2 / 2``.
+
+    ``rate`` is a scalar (e.g. ``q'_i``) or the body-frame angular velocity of a rigid
+    body (a 3-vector, an expression of ``q`` and ``q'``) with its principal inertias.
+    """
 
     name: str
     inertia: ca.SX
     rate: ca.SX
+
+
+@dataclass(frozen=True)
+class Damper:
+    """A viscous element on an explicit rate (not the rate of a coordinate of its own):
+    ``D = beta rate^2 / 2``, e.g. a swing damper on the swing relative to its mount."""
+
+    name: str
+    rate: ca.SX
+    damping: ca.SX
 
 
 @dataclass(frozen=True)
@@ -121,22 +136,20 @@ def one_sided_force(e: OneSidedSpring, q: ca.SX, qd: ca.SX, theta: ca.SX,
 def collect(elements: list, q: ca.SX, qd: ca.SX, theta: ca.SX, thetad: ca.SX,
             g_vec: ca.SX) -> Collected:
     """Kinetic and potential energy, dissipation and forces of ``elements``."""
-    zero_q = ca.SX.zeros(q.numel())
     T = ca.SX(0)
     V = ca.SX(0)
     D = ca.SX(0)
     Q = ca.SX.zeros(q.numel())
     for e in elements:
         if isinstance(e, MassPoint):
-            jq0 = ca.substitute(ca.jacobian(e.position, q), q, zero_q)
-            v = ca.mtimes(jq0, qd)
-            if theta.numel():
-                v += ca.mtimes(ca.substitute(ca.jacobian(e.position, theta), q, zero_q), thetad)
+            v = rate(e.position, q, qd, theta, thetad)
             T += 0.5 * e.mass * ca.dot(v, v)
             if e.weighed:
                 V -= e.mass * ca.dot(g_vec, e.position)
         elif isinstance(e, Rotor):
-            T += 0.5 * e.inertia * e.rate**2
+            T += 0.5 * ca.dot(e.inertia * e.rate, e.rate)
+        elif isinstance(e, Damper):
+            D += 0.5 * e.damping * e.rate**2
         elif isinstance(e, Spring):
             V += 0.5 * e.stiffness * e.deformation**2
             D += 0.5 * e.damping * rate(e.deformation, q, qd, theta, thetad) ** 2

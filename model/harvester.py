@@ -34,6 +34,7 @@ from trajectories.kinematics import head_position
 
 from .coordinates import INDEX, NQ, NZ
 from .elements import (
+    Damper,
     GeneralizedForce,
     MassPoint,
     OneSidedSpring,
@@ -42,6 +43,7 @@ from .elements import (
     collect,
     one_sided_force,
     ramp,
+    rate,
 )
 from .lagrange import Dynamics, MechanicalSystem, assemble
 from .parameters import KEYS
@@ -57,6 +59,12 @@ NP = len(KEYS) + len(INTERNAL_KEYS)
 LINK_MASS_FRACTIONS = (0.2, 0.4, 0.3, 0.1)
 # Radius of gyration of the head about its c.g. for the swing inertia (estimate) [m].
 HEAD_GYRATION_RADIUS = 0.3
+# Prescribed inputs of the dynamics: head pivot (3) and manipulator c.g. (3) in the body
+# frame, and the crane's last link angular velocity in body axes (3).
+NPOINTS = 9
+# Gauss-Legendre points (s, weight) on [0, 1]: exact for polynomials up to degree 5.
+ROPE_GAUSS_POINTS = ((0.5 - 0.5 * 0.6**0.5, 5 / 18), (0.5, 8 / 18),
+                     (0.5 + 0.5 * 0.6**0.5, 5 / 18))
 
 
 @dataclass(frozen=True, eq=False)  # identity hash: holds CasADi objects
@@ -67,19 +75,24 @@ class HarvesterModel:
     ----------
     dynamics : Dynamics
         ``xdot = rhs(x, u_points, k)``; state ``x = [q (34); q' (34); slip (12)]``; input
-        the nominal head-pivot and manipulator c.g. positions in the body frame with their
-        first two rates (18).
+        the nominal head-pivot and manipulator c.g. positions in the body frame and the
+        last link's angular velocity, with their first two rates (27).
     prescribed : casadi.Function
         ``u_points = prescribed(u, p)`` from the link inputs ``u = [theta; theta'; theta'']``
-        of column, boom, handle and telescope (rad, m).
+        of column, boom, handle and telescope (rad, m): the nominal head pivot and
+        manipulator c.g. and the last link's angular velocity, with their rates.
     outputs : casadi.Function
         ``y = outputs(x, u, p)``, the signals named in ``output_names`` (SI units).
     output_names : tuple[str, ...]
     statics : casadi.Function
-        ``(f, rope_tension, normal_loads, tangential_forces, friction_limits) = statics(x, u, p)``
-        for the initial equilibrium.
+        ``(f, rope_tension, normal_loads, tangential_forces, friction_limits, patches) =
+        statics(x, u, p)`` for the initial equilibrium (``patches``: each braked wheel's
+        contact-patch displacement along x and z, 2 x 6).
     energy : casadi.Function
         ``(T, V) = energy(x, u, p)``.
+    mass_points : casadi.Function
+        ``(positions 3 x n, velocities 3 x n, masses 1 x n) = mass_points(x, u, p)`` of every
+        declared mass point (slope frame, exact kinematics), named in ``mass_point_names``.
 
     Every function but ``dynamics.rhs`` takes the link inputs ``u``.
     """
@@ -90,6 +103,8 @@ class HarvesterModel:
     output_names: tuple[str, ...]
     statics: ca.Function
     energy: ca.Function
+    mass_points: ca.Function
+    mass_point_names: tuple[str, ...]
 
 
 def crane_points(theta: ca.SX, par: Callable[[str], ca.SX]) -> tuple[ca.SX, ca.SX, ca.SX]:
@@ -118,16 +133,38 @@ def crane_points(theta: ca.SX, par: Callable[[str], ca.SX]) -> tuple[ca.SX, ca.S
     return tip, cg, pivot
 
 
-def small_rotation(roll: ca.SX, yaw: ca.SX, pitch: ca.SX) -> ca.SX:
-    """Body rotation to first order, ``I + [w]x`` with ``w = (roll, yaw, pitch)``.
+def _rx(a: ca.SX) -> ca.SX:
+    c, s = ca.cos(a), ca.sin(a)
+    return ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, c, -s), ca.horzcat(0, s, c))
 
-    The body turns by milliradians; kinematics linear in the rotations keeps the equations
-    of the body as in the paper's eqn. 4 (generalised forces linear in q) and the
-    compiled step small.
+
+def _ry(a: ca.SX) -> ca.SX:
+    c, s = ca.cos(a), ca.sin(a)
+    return ca.vertcat(ca.horzcat(c, 0, s), ca.horzcat(0, 1, 0), ca.horzcat(-s, 0, c))
+
+
+def _rz(a: ca.SX) -> ca.SX:
+    c, s = ca.cos(a), ca.sin(a)
+    return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
+
+
+def body_rotation(roll: ca.SX, yaw: ca.SX, pitch: ca.SX) -> ca.SX:
+    """Exact orientation of the body: ``R = Ry(yaw) Rz(pitch) Rx(roll)`` (body -> slope).
+
+    Yaw about the ground normal first, then pitch about the turned transverse axis, then
+    roll about the machine's own longitudinal axis; singular only at a pitch of +-90 deg,
+    so the machine may roll as far as it tips. To first order ``I + [w]x`` with
+    ``w = (roll, yaw, pitch)``, the paper's small rotations.
     """
-    return ca.vertcat(
-        ca.horzcat(1, -pitch, yaw), ca.horzcat(pitch, 1, -roll), ca.horzcat(-yaw, roll, 1)
-    )
+    return _ry(yaw) @ _rz(pitch) @ _rx(roll)
+
+
+def body_angular_velocity(roll: ca.SX, yaw: ca.SX, pitch: ca.SX, rates: ca.SX) -> ca.SX:
+    """Angular velocity in body axes of ``body_rotation`` for the angle rates
+    ``(roll', yaw', pitch')``: ``w = Rx^T Rz^T e_y yaw' + Rx^T e_z pitch' + e_x roll'``."""
+    ex, ey, ez = ca.DM([1, 0, 0]), ca.DM([0, 1, 0]), ca.DM([0, 0, 1])
+    rx_t, rz_t = _rx(roll).T, _rz(pitch).T
+    return rx_t @ (rz_t @ ey) * rates[1] + rx_t @ ez * rates[2] + ex * rates[0]
 
 
 @cache
@@ -138,8 +175,8 @@ def build_model() -> HarvesterModel:
     # head pivot and the manipulator c.g. in the body frame, with their rates. They follow
     # from the link coordinates by the crane kinematics (``prescribed`` below), evaluated
     # once per stage time instead of inside every right-hand side.
-    theta, thetad, thetadd = ca.SX.sym("points", 6), ca.SX.sym("pointsd", 6), ca.SX.sym(
-        "pointsdd", 6)
+    theta, thetad, thetadd = (ca.SX.sym("points", NPOINTS), ca.SX.sym("pointsd", NPOINTS),
+                              ca.SX.sym("pointsdd", NPOINTS))
     links = ca.SX.sym("links", 12)  # [q; q'; q''] of column, boom, handle, telescope
     z = ca.SX.sym("slip", NZ)
     p = ca.SX.sym("p", NP)
@@ -174,9 +211,11 @@ def build_model() -> HarvesterModel:
     j_swing = (m_log * par("log_length_m") ** 2 / 12
                + par("head_mass_kg") * HEAD_GYRATION_RADIUS**2)
 
-    # --- body pose and body-fixed points
+    # --- body pose (exact rotation) and body-fixed points
     c = q3("body_x")
-    R = small_rotation(qv("body_roll"), qv("body_yaw"), qv("body_pitch"))
+    angles = (qv("body_roll"), qv("body_yaw"), qv("body_pitch"))
+    R = body_rotation(*angles)
+    omega_b = body_angular_velocity(*angles, qd[INDEX["body_roll"] : INDEX["body_roll"] + 3])
 
     def body_point(b: ca.SX) -> ca.SX:
         return c + R @ b
@@ -184,14 +223,15 @@ def build_model() -> HarvesterModel:
     h_cg = par("cg_height_m")
     elements: list = [
         MassPoint("body", m_body, c),
-        Rotor("body roll", j_roll, qd[INDEX["body_roll"]]),
-        Rotor("body yaw", j_yaw, qd[INDEX["body_yaw"]]),
-        Rotor("body pitch", j_pitch, qd[INDEX["body_pitch"]]),
+        Rotor("body", ca.vertcat(j_roll, j_yaw, j_pitch), omega_b),
     ]
 
-    # --- wheels: suspension (y) and axle guidance (x, z) to the body; tyre + soil radial
-    # contact (one-sided) to the ground; tyre tangential springs to the contact patch,
-    # whose slip z is an elastic-plastic friction state.
+    # --- wheels: suspension (body y) and axle guidance (body x, z) to the body; tyre + soil
+    # radial contact (one-sided, through the wheel centre: a round wheel) to the ground;
+    # tangential tyre springs from the braked wheel's lowest material point to its ground
+    # patch, whose slip is an elastic-plastic friction state. A braked wheel turns with the
+    # body, so its tangential ground force acts at ground level and its moment about the
+    # wheel centre reaches the axle (MODEL.md §10).
     axles = (par("axle_1_x_m"), par("axle_2_x_m"), par("axle_3_x_m"))
     half_track = par("track_width_m") / 2
     k_ty, k_gr = par("tyre_stiffness_y_N_m"), par("soil_stiffness_N_m")
@@ -201,14 +241,19 @@ def build_model() -> HarvesterModel:
                               + par("soil_damping_N_s_m") / k_gr**2)
     mu = par("wheel_friction")
     eta = par("tyre_stiffness_x_N_m") * par("friction_relaxation_time_s")
-    normal_loads, tangential, limits, zdot = [], [], [], []
+    k_t = ca.vertcat(par("tyre_stiffness_x_N_m"), par("tyre_stiffness_z_N_m"))
+    b_t = ca.vertcat(par("tyre_damping_x_N_s_m"), par("tyre_damping_z_N_s_m"))
+    r_w = par("wheel_radius_m")
+    bottom = R @ ca.vertcat(0, -r_w, 0) + ca.vertcat(0, r_w, 0)  # (R - I) of the radius
+    normal_loads, tangential, limits, zdot, patches, contacts = [], [], [], [], [], []
     for k in range(6):
         axle, side = divmod(k, 2)
         centre0 = ca.vertcat(axles[axle], -h_cg + par("wheel_radius_m"),
                              (1 if side == 0 else -1) * half_track)
         w = q3(f"wheel{k + 1}_x")
         pos = centre0 + w
-        rel = pos - body_point(centre0)  # wheel relative to its mount (small rotations)
+        # The wheel relative to its mount in body axes, R^T (pos - c) - b (R^T R = I).
+        rel = R.T @ (pos - c) - centre0
         elements += [
             MassPoint(f"wheel {k + 1}", m_wheel, pos),
             Spring(f"suspension {k + 1}", rel[1], par("suspension_stiffness_N_m"),
@@ -222,29 +267,31 @@ def build_model() -> HarvesterModel:
                                  width=ca.SX(1e-4))
         elements.append(contact)
         n_k = one_sided_force(contact, q, qd, theta, thetad)
-        sx, sz = z[2 * k], z[2 * k + 1]
-        f_el = ca.vertcat(par("tyre_stiffness_x_N_m") * (w[0] - sx),
-                          par("tyre_stiffness_z_N_m") * (w[2] - sz))
-        f_norm = ca.sqrt(ca.sumsqr(f_el) + 1e-6)
+        # The patch (x, z) of the braked wheel: its centre's displacement plus the turn of
+        # its radius with the body. Friction bounds the whole tangential force, elastic and
+        # viscous: a trial force with the patch stuck, any excess over mu N slips away.
+        patch = ca.vertcat(w[0] + bottom[0], w[2] + bottom[2])
+        patch_rate = ca.jtimes(patch, q, qd)
+        slip = z[2 * k : 2 * k + 2]
+        trial = k_t * (patch - slip) + b_t * patch_rate
+        f_norm = ca.sqrt(ca.sumsqr(trial) + 1e-6)
         excess = ramp(f_norm - mu * n_k, par("friction_smoothing_N"))
-        slip_rate = excess / eta * f_el / f_norm
-        # Tyre tangential damping acts on the wheel's motion relative to its patch.
-        wd = qd[INDEX[f"wheel{k + 1}_x"] : INDEX[f"wheel{k + 1}_x"] + 3]
-        f_damp = ca.vertcat(par("tyre_damping_x_N_s_m") * (wd[0] - slip_rate[0]),
-                            par("tyre_damping_z_N_s_m") * (wd[2] - slip_rate[1]))
-        gf = ca.SX.zeros(NQ)
-        gf[INDEX[f"wheel{k + 1}_x"]] = -f_damp[0]
-        gf[INDEX[f"wheel{k + 1}_z"]] = -f_damp[1]
+        slip_rate = excess * trial / f_norm / (eta + b_t)
+        f_damp = b_t * (patch_rate - slip_rate)
+        gf = -ca.mtimes(ca.jacobian(patch, q).T, f_damp)
         elements += [
             # Elastic part: a potential with the contact patch (slip state) as its anchor.
-            Spring(f"tyre {k + 1} x", w[0] - sx, par("tyre_stiffness_x_N_m"), ca.SX(0)),
-            Spring(f"tyre {k + 1} z", w[2] - sz, par("tyre_stiffness_z_N_m"), ca.SX(0)),
+            Spring(f"tyre {k + 1} x", patch[0] - slip[0], k_t[0], ca.SX(0)),
+            Spring(f"tyre {k + 1} z", patch[1] - slip[1], k_t[1], ca.SX(0)),
             GeneralizedForce(f"tyre damping {k + 1}", gf),
         ]
         normal_loads.append(n_k)
-        tangential.append(f_el)
+        tangential.append(k_t * (patch - slip) + f_damp)
         limits.append(mu * n_k)
         zdot.append(slip_rate)
+        patches.append(patch)
+        # Ground contact under the wheel centre (slope frame), for the tipping lines.
+        contacts.append(ca.vertcat(pos[0], -h_cg, pos[2]))
 
     # --- manipulator: c.g. on the moving crane plus an elastic displacement, sprung to the
     # body-fixed point it would occupy on a rigid crane.
@@ -264,10 +311,14 @@ def build_model() -> HarvesterModel:
     rz = ca.vertcat(ca.horzcat(ca.cos(swing), -ca.sin(swing), 0),
                     ca.horzcat(ca.sin(swing), ca.cos(swing), 0), ca.horzcat(0, 0, 1))
     r_head = r_pivot + par("head_swing_arm_m") * (rz @ g_dir)
+    # The swing damper works between the head and the crane tip's last link: on the swing
+    # rate relative to that link's rotation rate about z (body and crane turning together).
+    tip_rate_z = (R @ (omega_b + theta[6:9]))[2]
     elements += [
         MassPoint("head and log", m_head, r_head),
         Rotor("head and log swing", j_swing, qd[INDEX["head_swing"]]),
-        Spring("head swing damper", swing, ca.SX(0), par("head_damper_N_m_s_rad")),
+        Damper("head swing damper", qd[INDEX["head_swing"]] - tip_rate_z,
+               par("head_damper_N_m_s_rad")),
     ]
     for i, axis in enumerate("xyz"):
         elements.append(Spring(f"head mount {axis}", d_h[i], par("head_mount_stiffness_N_m"),
@@ -311,10 +362,14 @@ def build_model() -> HarvesterModel:
     rope = OneSidedSpring("rope", stretch, c_rope, par("rope_damping_N_s_m"),
                           width=par("rope_slack_smoothing_mm"))
     m_rope = par("rope_linear_mass_kg_m") * par("rope_length_m")
-    elements += [
-        rope,
-        MassPoint("rope", m_rope, (r_drum + r_attach) / 2 + sag * n0),
-    ]
+    elements.append(rope)
+    # The rope's mass spread along its parabolic shape r(s) = (1-s) drum + s attach +
+    # 6 s (1-s) sag n0 (sag = the c.g.'s offset), integrated exactly by three Gauss points
+    # (|r'(s)|^2 is a quartic): the sag mode's modal mass is 1.2 m, as the shape's.
+    for j, (s_j, w_j) in enumerate(ROPE_GAUSS_POINTS):
+        elements.append(MassPoint(f"rope {j + 1}", w_j * m_rope,
+                                  (1 - s_j) * r_drum + s_j * r_attach
+                                  + 6 * s_j * (1 - s_j) * sag * n0))
     tension = one_sided_force(rope, q, qd, theta, thetad)
 
     col = collect(elements, q, qd, theta, thetad, g_vec)
@@ -331,7 +386,12 @@ def build_model() -> HarvesterModel:
     pts = ca.vertcat(tip_l, cg_l)
     pts_d = ca.jtimes(pts, lq, lqd)
     pts_dd = ca.jtimes(pts_d, lq, lqd) + ca.jtimes(pts_d, lqd, lqdd)
-    u_points = ca.vertcat(pts, pts_d, pts_dd)
+    # The last link's angular velocity in body axes: slew about y, boom + handle about
+    # the horizontal hinge (-sin q1, 0, cos q1). Only its value is used (a rate).
+    link_rate = (lqd[0] * ca.vertcat(0, 1, 0)
+                 + (lqd[1] + lqd[2]) * ca.vertcat(-ca.sin(lq[0]), 0, ca.cos(lq[0])))
+    zeros3 = ca.SX.zeros(3)
+    u_points = ca.vertcat(pts, link_rate, pts_d, zeros3, pts_dd, zeros3)
     prescribed = ca.Function("prescribed", [links, p], [u_points], ["links", "p"], ["u"],
                              {"cse": True})
 
@@ -343,6 +403,17 @@ def build_model() -> HarvesterModel:
     axis = ca.vertcat(-ca.sin(lq[0]), 0, ca.cos(lq[0]))  # boom pivot axis, horizontal
     head_l = tip_l + par("head_swing_arm_m") * g_dir
     lift_moment = -ca.dot(ca.cross(head_l - pivot_l, f_op), axis)
+    # Side stability: gravity has no z component in the slope frame, so the machine's
+    # c.g. is over a side's tipping line (the ground contacts of that side's wheels) when
+    # their z coordinates meet. The margin 1 - |N+ - N-| / (N+ + N-) is the unused share of
+    # the restoring moment about the tipping line, 1 - M_overturning / M_restoring
+    # (MODEL.md §10, docs/model.md): 1 with the loads shared evenly, 0 with a side unloaded.
+    machine = [e for e in elements if isinstance(e, MassPoint)
+               and not e.name.startswith(("rope", "anchor"))]
+    m_machine = sum(e.mass for e in machine)
+    cg = sum((e.mass * e.position for e in machine), ca.SX.zeros(3)) / m_machine
+    n_plus, n_minus = (sum(normal_loads[side::2]) for side in (0, 1))
+    z_plus, z_minus = (sum(ct[2] for ct in contacts[side::2]) / 3 for side in (0, 1))
     signals = {
         "rope_tension_N": tension,
         "rope_stress_Pa": tension / area,
@@ -358,6 +429,12 @@ def build_model() -> HarvesterModel:
         "operational_force_N": ca.norm_2(f_op),
         "boom_lifting_moment_N_m": lift_moment,
         "rope_stretch_m": stretch,
+        "stability_margin": 1 - ca.fabs(n_plus - n_minus) / ca.fmax(n_plus + n_minus, 1.0),
+        # > 0: the c.g. has passed over the +z (or -z) side's tipping line.
+        "tip_overhang_plus_z_m": cg[2] - z_plus,
+        "tip_overhang_minus_z_m": z_minus - cg[2],
+        "side_load_plus_z_N": n_plus,
+        "side_load_minus_z_N": n_minus,
     }
     # Outputs, statics and energy take the link inputs, like the integrator's block.
     def on_links(expr: ca.SX) -> ca.SX:
@@ -369,10 +446,19 @@ def build_model() -> HarvesterModel:
         "statics", [x, links, p],
         [on_links(e) for e in (dynamics.generalized_force(x, u, p), tension,
                                ca.vertcat(*normal_loads), ca.horzcat(*tangential),
-                               ca.vertcat(*limits))],
-        ["x", "u", "p"], ["f", "tension", "normal", "tangential", "limit"],
+                               ca.vertcat(*limits), ca.horzcat(*patches))],
+        ["x", "u", "p"], ["f", "tension", "normal", "tangential", "limit", "patch"],
     )
     energy = ca.Function("energy", [x, links, p], [on_links(system.T), on_links(system.V)],
                          ["x", "u", "p"], ["T", "V"])
+    points = [e for e in elements if isinstance(e, MassPoint)]
+    mass_points = ca.Function(
+        "mass_points", [x, links, p],
+        [on_links(ca.horzcat(*(e.position for e in points))),
+         on_links(ca.horzcat(*(rate(e.position, q, qd, theta, thetad) for e in points))),
+         ca.horzcat(*(e.mass for e in points))],
+        ["x", "u", "p"], ["position", "velocity", "mass"])
     return HarvesterModel(dynamics=dynamics, prescribed=prescribed, outputs=outputs,
-                          output_names=tuple(signals), statics=statics, energy=energy)
+                          output_names=tuple(signals), statics=statics, energy=energy,
+                          mass_points=mass_points,
+                          mass_point_names=tuple(e.name for e in points))

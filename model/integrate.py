@@ -120,7 +120,9 @@ def stage_times(integ: Integrator, h: float, n_steps: int) -> np.ndarray:
 def integrate(integ: Integrator, x0: np.ndarray, inputs: Callable[[np.ndarray], np.ndarray],
               k: np.ndarray, h: float, n_steps: int,
               progress: Callable[[int], None] | None = None,
-              bound: float = 1e3) -> tuple[np.ndarray, np.ndarray]:
+              bound: float = 1e3,
+              stop: Callable[[np.ndarray], int | None] | None = None,
+              ) -> tuple[np.ndarray, np.ndarray]:
     """States and outputs after each of ``n_steps`` steps of size ``h``.
 
     Returns ``X`` of shape ``(n_steps + 1, nx)`` (``X[0] = x0``) and ``Y`` of shape
@@ -129,7 +131,9 @@ def integrate(integ: Integrator, x0: np.ndarray, inputs: Callable[[np.ndarray], 
     ``inputs(t)`` returns the prescribed inputs at times ``t`` as ``(len(t), nu)``.
     ``progress(n)`` is called after each block with the number of steps done.
     A state that is not finite, or whose magnitude exceeds ``bound``, stops the run with
-    ``DivergenceError`` naming the time.
+    ``DivergenceError`` naming the time. ``stop(Y_block)`` may end the run early (a
+    physical end such as the machine tipping over): it returns the index within the block
+    of the first step to stop at, or None; the arrays then end at that step.
     """
     B = integ.steps
     nodes = integ.nodes
@@ -163,6 +167,9 @@ def integrate(integ: Integrator, x0: np.ndarray, inputs: Callable[[np.ndarray], 
             i = int(np.argmax(bad))
             what = "non-finite" if not np.isfinite(X[i]).all() else "unbounded"
             raise DivergenceError(f"the state became {what} at t = {(done + i + 1) * h:.4f} s")
+        if stop is not None and (i := stop(outy[done : done + n])) is not None:
+            n_steps = done + i + 1
+            break
         done += n
         if progress is not None:
             progress(done)

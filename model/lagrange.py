@@ -14,10 +14,11 @@ i.e. ``M(q, theta) q'' = f`` with ``M = d^2 T / dq'^2`` and
     f = Q - dV/dq - dD/dq' + dT/dq - (d(dT/dq')/dq) q'
         - (d(dT/dq')/dtheta) theta' - (d(dT/dq')/dtheta') theta''.
 
-Nothing about the structure of ``M`` is assumed: when it depends on the state the
-right-hand side solves ``M q'' = f`` symbolically; when it depends only on the
-parameters (the harvester model, whose kinetic energy is taken about the initial
-configuration), its inverse is computed numerically once per run and passed in.
+Nothing about the structure of ``M`` is assumed. Its pattern splits the coordinates into
+blocks that no mass couples; a block whose entries depend only on the parameters is
+inverted numerically once per run and passed in (a wheel, the manipulator), a block that
+depends on the configuration (a rotating body, a pendulum) is solved symbolically in the
+right-hand side.
 """
 
 from __future__ import annotations
@@ -89,8 +90,9 @@ class Dynamics:
     mass_matrix : casadi.Function
         ``M(x, u, p)``.
     constant_mass : bool
-        True when ``M`` depends only on the parameters; the right-hand side then takes
-        ``vec(M^-1)`` appended to the parameters (see ``constants``).
+        True when ``M`` depends only on the parameters. The right-hand side takes the
+        nonzeros of the inverse of ``M``'s constant blocks appended to the parameters
+        (see ``constants``) and solves its configuration-dependent blocks itself.
     rhs : casadi.Function
         ``xdot = rhs(x, u, k)`` with ``k = constants(p)``.
     generalized_force : casadi.Function
@@ -108,14 +110,18 @@ class Dynamics:
     inverse_sparsity: ca.Sparsity
 
     def constants(self, p: np.ndarray) -> np.ndarray:
-        """Numeric constants vector ``k`` for ``rhs`` from parameter values ``p``."""
+        """Numeric constants vector ``k`` for ``rhs`` from parameter values ``p``: ``p`` and
+        the nonzeros of the inverse of the constant blocks of ``M``."""
         p = np.asarray(p, dtype=float).ravel()
-        if not self.constant_mass:
+        if not self.inverse_sparsity.nnz():
             return p
         x0 = np.zeros(self.system.state.numel())
         u0 = np.zeros(self.system.inputs.numel())
-        minv = np.linalg.inv(np.asarray(self.mass_matrix(x0, u0, p)))
+        M = np.asarray(self.mass_matrix(x0, u0, p))
         rows, cols = self.inverse_sparsity.get_triplet()
+        minv = np.zeros_like(M)
+        idx = sorted(set(rows))
+        minv[np.ix_(idx, idx)] = np.linalg.inv(M[np.ix_(idx, idx)])
         return np.concatenate([p, minv[rows, cols]])
 
 
@@ -134,25 +140,35 @@ def assemble(system: MechanicalSystem) -> Dynamics:
     )
     if s.theta.numel():
         f -= ca.jtimes(dT_dqd, s.theta, s.thetad) + ca.jtimes(dT_dqd, s.thetad, s.thetadd)
-    constant_mass = not (
-        ca.depends_on(M, s.q) or ca.depends_on(M, s.qd) or (
-            s.theta.numel() and (ca.depends_on(M, s.theta) or ca.depends_on(M, s.thetad))
-        )
-    )
-    inverse_sparsity = block_inverse_sparsity(M.sparsity())
-    if constant_mass:
-        # M^-1 is an input, its nonzeros (column-major) appended to the parameters.
-        minv_nz = ca.SX.sym("minv", inverse_sparsity.nnz())
-        k = ca.vertcat(s.p, minv_nz)
-        qdd = ca.mtimes(ca.SX(inverse_sparsity, minv_nz), f)
-    else:
-        k = s.p
-        qdd = ca.solve(M, f)
+    state_syms = ca.vertcat(s.q, s.qd, *([s.theta, s.thetad] if s.theta.numel() else []))
+    # Per block of coupled coordinates: V, the fewest coordinates whose rows and columns
+    # hold every configuration-dependent entry (a rotating body's angles, a pendulum's
+    # swing), and K the rest, whose block M_KK is constant. M_KK^-1 is computed once per
+    # run and passed in; the right-hand side only solves the small Schur complement on V.
+    splits = [_split_block(M, block, state_syms) for block in mass_blocks(M.sparsity())]
+    pairs = [(i, j) for kk, _ in splits for j in kk for i in kk]
+    inverse_sparsity = ca.Sparsity.triplet(s.n, s.n, [i for i, _ in pairs],
+                                           [j for _, j in pairs])
+    minv_nz = ca.SX.sym("minv", inverse_sparsity.nnz())
+    k = ca.vertcat(s.p, minv_nz)
+    minv = ca.SX(inverse_sparsity, minv_nz)
+    qdd = ca.mtimes(minv, f)  # M_KK^-1 f_K on every K, 0 on V
+    for kk, vv in splits:
+        if not vv:
+            continue
+        b, c = M[kk, vv], M[vv, vv]
+        zk = ca.mtimes(minv[kk, kk], b) if kk else ca.SX(0, len(vv))
+        schur = c - ca.mtimes(b.T, zk) if kk else c
+        rhs_v = f[vv] - ca.mtimes(b.T, qdd[kk]) if kk else f[vv]
+        qdd_v = ca.solve(schur, rhs_v)
+        if kk:
+            qdd[kk] = qdd[kk] - ca.mtimes(zk, qdd_v)
+        qdd[vv] = qdd_v
     xdot = ca.vertcat(s.qd, qdd, s.zdot)
     return Dynamics(
         system=s,
         mass_matrix=ca.Function("mass_matrix", [x, u, s.p], [M], ["x", "u", "p"], ["M"]),
-        constant_mass=bool(constant_mass),
+        constant_mass=not any(vv for _, vv in splits),
         # Common-subexpression elimination roughly halves the instructions of this model.
         rhs=ca.Function("rhs", [x, u, k], [xdot], ["x", "u", "k"], ["xdot"], {"cse": True}),
         generalized_force=ca.Function("gforce", [x, u, s.p], [f], ["x", "u", "p"], ["f"]),
@@ -161,9 +177,8 @@ def assemble(system: MechanicalSystem) -> Dynamics:
     )
 
 
-def block_inverse_sparsity(sp: ca.Sparsity) -> ca.Sparsity:
-    """Structural pattern of the inverse of a symmetric matrix: dense within each block of
-    coordinates coupled through the pattern ``sp``, zero between blocks."""
+def _block_roots(sp: ca.Sparsity) -> list[int]:
+    """Union-find over the pattern of a symmetric matrix: one root per coupled block."""
     n = sp.size1()
     parent = list(range(n))
 
@@ -176,6 +191,29 @@ def block_inverse_sparsity(sp: ca.Sparsity) -> ca.Sparsity:
     rows, cols = sp.get_triplet()
     for r, c in zip(rows, cols, strict=True):
         parent[find(r)] = find(c)
-    roots = [find(i) for i in range(n)]
-    pairs = [(i, j) for j in range(n) for i in range(n) if roots[i] == roots[j]]
-    return ca.Sparsity.triplet(n, n, [i for i, _ in pairs], [j for _, j in pairs])
+    return [find(i) for i in range(n)]
+
+
+def _split_block(M: ca.SX, block: list[int], state: ca.SX) -> tuple[list[int], list[int]]:
+    """(K, V) of one block: V covers every entry of ``M`` that depends on ``state``
+    (greedily, the coordinate in most such entries first), ``M_KK`` is constant."""
+    varying = {(i, j) for i in block for j in block
+               if M.sparsity().has_nz(i, j) and ca.depends_on(M[i, j], state)}
+    cover: list[int] = []
+    while varying:
+        count: dict[int, int] = {}
+        for i, j in varying:
+            count[i] = count.get(i, 0) + 1
+            count[j] = count.get(j, 0) + 1
+        pick = max(count, key=lambda c: (count[c], -c))
+        cover.append(pick)
+        varying = {(i, j) for i, j in varying if pick not in (i, j)}
+    return [i for i in block if i not in cover], sorted(cover)
+
+
+def mass_blocks(sp: ca.Sparsity) -> list[list[int]]:
+    """The coordinates of each block of a symmetric matrix that its pattern couples."""
+    blocks: dict[int, list[int]] = {}
+    for i, r in enumerate(_block_roots(sp)):
+        blocks.setdefault(r, []).append(i)
+    return list(blocks.values())

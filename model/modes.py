@@ -73,17 +73,26 @@ def parked_modes(model: HarvesterModel, params: ParameterSet,
     slip relaxation rate of the parameters)."""
     init = initial_state(model, params, u0)
     k = model.dynamics.constants(init.p)
-    modal = modal_analysis(model, init.x0, u0, k, 1.0 / params["friction_relaxation_time_s"])
+    modal = modal_analysis(model, init.x0, u0, k, sliding_relaxation_rate(params))
     return init, k, modal
+
+
+def sliding_relaxation_rate(params: ParameterSet) -> float:
+    """Rate [1/s] at which a sliding contact sheds an excess over mu N: ``c / (eta + beta)``
+    per direction, with ``eta = c_x tau`` the friction regularisation and ``beta`` the
+    tyre's tangential damping, which the friction limit bounds too (harvester.py)."""
+    eta = params.si("tyre_stiffness_x_N_m") * params.si("friction_relaxation_time_s")
+    return max(params.si(f"tyre_stiffness_{a}_N_m") / (eta + params.si(f"tyre_damping_{a}_N_s_m"))
+               for a in "xz")
 
 
 def modal_analysis(model: HarvesterModel, x0: np.ndarray, u0: np.ndarray, k: np.ndarray,
                    slip_rate: float) -> ModalAnalysis:
     """Eigen-analysis of the model linearised at ``(x0, u0)``.
 
-    ``slip_rate`` [1/s] is the relaxation rate of a sliding contact (1 / the friction
-    relaxation time): zero in the linearisation at rest, it bounds the step once a wheel
-    slides, so it enters the step bound.
+    ``slip_rate`` [1/s] is the relaxation rate of a sliding contact
+    (``sliding_relaxation_rate``): zero in the linearisation at rest, it bounds the step
+    once a wheel slides, so it enters the step bound.
     """
     npar = model.prescribed.sparsity_in(1).numel()
     u_points = np.asarray(model.prescribed(u0, k[:npar])).ravel()

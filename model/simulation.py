@@ -58,6 +58,53 @@ def parked_inputs(plan: MotionPlan) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class TipOver:
+    """The run ended because the harvester tipped over sideways.
+
+    ``time_s``: when the machine's c.g. passed over the tipping line of the side it fell
+    to, with the other side's wheels all off the ground; ``side``: ``"+z"`` or ``"-z"``.
+    """
+
+    time_s: float
+    side: str
+
+    def describe(self) -> str:
+        """One line for people."""
+        return f"the harvester tips over towards {self.side} at t = {self.time_s:.2f} s"
+
+
+# A side whose wheels carry less than this in total is off the ground [N] (the contact
+# force's smooth floor is 1 N per wheel).
+AIRBORNE_SIDE_N = 3.0
+
+
+def tip_over_detector(output_names: tuple[str, ...]) -> Callable[[np.ndarray], int | None]:
+    """``stop(Y)`` for ``integrate``: the first step at which the machine has tipped over
+    (its c.g. beyond one side's tipping line and the other side's wheels in the air)."""
+    i_plus = output_names.index("tip_overhang_plus_z_m")
+    i_minus = output_names.index("tip_overhang_minus_z_m")
+    load_plus = output_names.index("side_load_plus_z_N")
+    load_minus = output_names.index("side_load_minus_z_N")
+
+    def stop(Y: np.ndarray) -> int | None:
+        tipped = (((Y[:, i_plus] > 0) & (Y[:, load_minus] < AIRBORNE_SIDE_N))
+                  | ((Y[:, i_minus] > 0) & (Y[:, load_plus] < AIRBORNE_SIDE_N)))
+        return int(np.argmax(tipped)) if tipped.any() else None
+
+    return stop
+
+
+def tip_over(time: np.ndarray, outputs: np.ndarray,
+             output_names: tuple[str, ...]) -> TipOver | None:
+    """The tip-over at the end of a run stopped by ``tip_over_detector``, if any."""
+    i = tip_over_detector(output_names)(outputs[-1:])
+    if i is None:
+        return None
+    plus = outputs[-1, output_names.index("tip_overhang_plus_z_m")] > 0
+    return TipOver(float(time[-1]), "+z" if plus else "-z")
+
+
+@dataclass(frozen=True)
 class SimulationResult:
     """One simulated operation.
 
@@ -79,6 +126,9 @@ class SimulationResult:
     modal : ModalAnalysis
     compiled : bool
         Whether the native-code integrator ran (else CasADi's virtual machine).
+    tipped : TipOver or None
+        Set when the machine tipped over; the run ends there (``time[-1]``), short of the
+        plan's duration.
     """
 
     time: np.ndarray
@@ -91,6 +141,7 @@ class SimulationResult:
     dt: float
     modal: ModalAnalysis
     compiled: bool
+    tipped: TipOver | None = None
     _frame: dict = field(default_factory=dict, repr=False, compare=False)
 
     def output(self, name: str) -> np.ndarray:
@@ -168,6 +219,8 @@ class SimulationResult:
             "anchor_safety_factor_min": float(self.output("anchor_safety_factor").min()),
             "harvester_slide_mm": float(self.displacement("body_x")[-1] * 1e3),
             "min_wheel_load_kN": float(loads.min() * 1e-3),
+            "stability_margin_min": float(self.output("stability_margin").min()),
+            "tipped_over": self.tipped is not None,
             "boom_lifting_moment_max_kNm": float(lift.max()),
             "initial_rope_tension_kN": self.initial.rope_tension * 1e-3,
             "initial_slide_mm": self.initial.slide * 1e3,
@@ -189,6 +242,10 @@ class SimulationResult:
             "anchor_safety_factor": _mm(df["anchor_safety_factor"]),
             "harvester_slide_mm": kf["harvester_slide_mm"],
             "min_wheel_load_kN": kf["min_wheel_load_kN"],
+            "stability_margin_min": kf["stability_margin_min"],
+            "tipped_over": kf["tipped_over"],
+            "tip_over": ({"time_s": self.tipped.time_s, "side": self.tipped.side,
+                          "description": self.tipped.describe()} if self.tipped else None),
             "operational_force_kN": _mmm(df["operational_force_kN"]),
             "boom_lifting_moment_kNm": _mmm(df["boom_lifting_moment_kNm"]),
             "initial_state": {
@@ -287,7 +344,8 @@ def simulate(
         )
     report = (lambda done: progress(done, n_steps)) if progress else None
     try:
-        X, Y = integrate(integ, init.x0, inputs, k, dt, n_steps, progress=report)
+        X, Y = integrate(integ, init.x0, inputs, k, dt, n_steps, progress=report,
+                         stop=tip_over_detector(model.output_names))
     except DivergenceError as exc:
         raise DivergenceError(
             f"{exc}; the step {dt:g} s is within the linear stability bound {bound:.3g} s, so "
@@ -295,10 +353,12 @@ def simulate(
             f"--dt {_nice_below(dt / 2):g} to check"
         ) from None
     y0 = np.asarray(model.outputs(init.x0, u0, init.p)).ravel()
+    time = np.arange(X.shape[0]) * dt
+    outputs = np.vstack([y0, Y])
     return SimulationResult(
-        time=np.arange(n_steps + 1) * dt,
+        time=time,
         states=X,
-        outputs=np.vstack([y0, Y]),
+        outputs=outputs,
         output_names=model.output_names,
         initial=init,
         params=params,
@@ -306,6 +366,8 @@ def simulate(
         dt=dt,
         modal=modal,
         compiled=integ.compiled,
+        tipped=(tip_over(time, outputs, model.output_names) if X.shape[0] <= n_steps
+                else None),
     )
 
 
@@ -318,4 +380,5 @@ def _nice_below(x: float) -> float:
     return 10.0 ** (e - 1)
 
 
-__all__ = ["SimulationResult", "UnstableStepError", "parked_inputs", "plan_inputs", "simulate"]
+__all__ = ["SimulationResult", "TipOver", "UnstableStepError", "parked_inputs", "plan_inputs",
+           "simulate", "tip_over", "tip_over_detector"]

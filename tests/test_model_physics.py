@@ -16,6 +16,7 @@ from model.parameters import load_parameters
 from model.simulation import compiled_integrator, plan_inputs, simulate
 from model.statics import initial_state
 from trajectories import load_plan
+from trajectories.planfile import plan_from_dict, plan_to_dict
 
 IDLE = plan_inputs(load_plan("idle"))
 U0 = IDLE(np.array([0.0]))[0]
@@ -102,7 +103,10 @@ def test_energy_is_conserved_without_damping_and_friction():
 
 def test_rk4_halving_the_step_cuts_the_error_by_sixteen():
     model, integ = model_and_integrator()
-    params = load_parameters("paper-fit").replace(slope_percent=40.0)
+    # Friction high enough that no contact slips: the slip onset is only C1 (a ramp), and
+    # RK4's order holds for smooth right-hand sides (with paper-fit's friction the kick
+    # below makes the rear wheels slip, and the ratios fall to ~8).
+    params = load_parameters("paper-fit").replace(slope_percent=40.0, wheel_friction=2.0)
     init = initial_state(model, params, U0)
     x0 = init.x0.copy()
     x0[NQ + INDEX["body_x"]] = 0.02
@@ -122,7 +126,9 @@ def test_rk4_halving_the_step_cuts_the_error_by_sixteen():
 
 def test_idle_plan_stays_at_rest_and_does_not_creep_below_the_friction_limit():
     # Friction carries most of the slope load (use up to ~0.9) for 20 s: nothing moves.
-    params = load_parameters("paper-fit").replace(slope_percent=45.0, pretension_kN=10.0)
+    # (38 %: the braked wheels' ground moment unloads the rear axle, which is the first to
+    # reach its limit, at 0.88 here)
+    params = load_parameters("paper-fit").replace(slope_percent=38.0, pretension_kN=10.0)
     res = simulate(params, "idle", duration=20.0)
     use = max(res.output(f"wheel{k}_friction_use")[0] for k in range(1, 7))
     assert 0.8 < use < 1.0
@@ -275,7 +281,11 @@ def test_a_diverging_run_stops_and_names_the_time():
 
 
 def test_a_duration_longer_than_the_plan_keeps_the_crane_still():
-    res = simulate("paper-fit", "paper", duration=9.0, dt=5e-4)
+    # Tab. 2's moves without the slew (with it, this machine tips over at ~8.2 s).
+    d = plan_to_dict(load_plan("paper"))
+    d["links"]["column"]["end_deg"] = d["links"]["column"]["start_deg"]
+    res = simulate("paper-fit", plan_from_dict(d), duration=9.0, dt=5e-4)
+    assert res.tipped is None
     df = res.frame()
     after = df[df["time_s"] > 8.0]
     assert res.time[-1] == pytest.approx(9.0)

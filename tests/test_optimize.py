@@ -111,10 +111,11 @@ def test_paper_site_is_infeasible_with_the_anchor_needed(tmp_path, capsys):
     assert main(["optimize", "--out", str(out)]) == EXIT_UNSAFE
     err = capsys.readouterr().err
     # Statics: ~30.1 kN hold the machine (MODEL.md §9), so F_at = 41 kN gives n_at <= 1.36.
-    assert "anchor margin at best 1.36 < 2" in err and "60.2 kN (this one: 41 kN)" in err
+    assert "anchor margin at best 1.36 < 2" in err and "kN (this one: 41 kN)" in err
     rec = json.loads((out / "optimum.json").read_text())
     assert rec["status"] == "infeasible"
-    assert rec["diagnosis"]["anchor_capacity_needed_kN"] == pytest.approx(60.2, abs=0.1)
+    # (60.1 kN with the ground forces at the patches; 60.2 kN before, at the wheel centres)
+    assert rec["diagnosis"]["anchor_capacity_needed_kN"] == pytest.approx(60.1, abs=0.1)
 
 
 SMALL_TASK = """

@@ -1,0 +1,225 @@
+"""Model v2 physics (MODEL.md §10): exact body rotations, braked wheels that pass their
+ground force at the contact patch, airborne wheels that carry nothing, the rope's sag
+mode, tip-over, mirror symmetry and Newton's momentum law."""
+
+import math
+
+import numpy as np
+import pytest
+
+from model.coordinates import INDEX, NQ
+from model.harvester import G, body_rotation
+from model.modes import parked_modes
+from model.parameters import load_parameters
+from model.simulation import compiled_integrator, parked_inputs, simulate
+from model.statics import initial_state
+from trajectories import load_plan
+from trajectories.planfile import plan_from_dict, plan_to_dict
+
+MACHINE = ("body", "wheel", "manipulator", "head", "winch")  # mass points of the machine
+
+
+def plan_with(moves: dict, duration: float | None = None, base: str = "idle"):
+    """A plan from a built-in one with some links' fields replaced (plan-file units)."""
+    d = plan_to_dict(load_plan(base))
+    for link, fields in moves.items():
+        d["links"][link].update(fields)
+    if duration is not None:
+        d["duration_s"] = duration
+    return plan_from_dict(d)
+
+
+SLEWED = {"column": {"start_deg": 90.0, "end_deg": 90.0}, "boom": {"start_deg": 40.0,
+          "end_deg": 40.0}, "handle": {"start_deg": 0.0, "end_deg": 0.0},
+          "telescope": {"start_m": 1.0, "end_m": 1.0}}
+
+
+def loads_on_the_machine(model, params, x, u, p):
+    """Every external force on the machine (body, wheels, crane, head, winch) with its
+    point of action, from the declared masses' exact positions and the contact forces:
+    gravity at each mass, each wheel's normal force under its centre, its tangential
+    ground force at the braked wheel's lowest point, and the rope's pull on the drum."""
+    pos, _, mass = (np.asarray(v) for v in model.mass_points(x, u, p))
+    names = model.mass_point_names
+    mass = mass.ravel()
+    a = math.atan(params["slope_percent"] / 100)
+    g_vec = G * np.array([math.sin(a), -math.cos(a), 0.0])
+    points, forces = [], []
+    for j, name in enumerate(names):
+        if name.startswith(MACHINE):
+            points.append(pos[:, j])
+            forces.append(mass[j] * g_vec)
+    _, tension, normal, tangential, _, _ = (np.asarray(v) for v in model.statics(x, u, p))
+    R = np.asarray(body_rotation(*(x[INDEX[c]] for c in ("body_roll", "body_yaw",
+                                                         "body_pitch")))).reshape(3, 3)
+    lowest = R @ np.array([0.0, -params["wheel_radius_m"], 0.0])
+    for k in range(6):
+        centre = pos[:, names.index(f"wheel {k + 1}")]
+        points.append(centre)  # a round wheel: the normal force passes through its centre
+        forces.append(np.array([0.0, normal[k, 0], 0.0]))
+        points.append(centre + lowest)
+        forces.append(-np.array([tangential[0, k], 0.0, tangential[1, k]]))
+    # The rope's ends and sag from its three Gauss points r_j = (1-s_j) a + s_j b + 6 s_j
+    # (1-s_j) f n0; its pull on the drum is -dV/da = S (1 - 6 f^2 / l^2) e + (m/2) g.
+    s = np.array([0.5 - 0.5 * 0.6**0.5, 0.5, 0.5 + 0.5 * 0.6**0.5])
+    A = np.stack([1 - s, s, 6 * s * (1 - s)], axis=1)
+    ends = np.linalg.solve(A, np.stack([pos[:, names.index(f"rope {j}")] for j in (1, 2, 3)]))
+    drum, attach, sag = ends
+    assert np.allclose(drum, pos[:, names.index("winch")], atol=1e-9)
+    chord = attach - drum
+    length = np.linalg.norm(chord)
+    m_rope = params["rope_linear_mass_kg_m"] * params["rope_length_m"]
+    pull = (tension.item() * (1 - 6 * np.dot(sag, sag) / length**2) * chord / length
+            + 0.5 * m_rope * g_vec)
+    points.append(drum)
+    forces.append(pull)
+    return np.array(points), np.array(forces)
+
+
+@pytest.mark.parametrize("slope,pose", [(57.735, "start"), (100.0, "start"),
+                                        (57.735, "slewed"), (0.0, "slewed")])
+def test_parked_machine_net_force_and_moment_vanish_with_ground_forces_at_the_patches(
+        slope, pose):
+    model, _ = compiled_integrator()
+    params = load_parameters("paper-fit").replace(slope_percent=slope)
+    plan = load_plan("idle") if pose == "start" else plan_with(SLEWED)
+    u0 = parked_inputs(plan)
+    init = initial_state(model, params, u0)
+    r, f = loads_on_the_machine(model, params, init.x0, u0, init.p)
+    net_force = f.sum(axis=0)
+    net_moment = np.cross(r, f).sum(axis=0)
+    weight = params["harvester_mass_kg"] * G
+    scale = weight * params["cg_height_m"] * max(math.sin(math.atan(slope / 100)), 0.5)
+    assert np.abs(net_force).max() < 1e-3 * weight
+    assert np.abs(net_moment).max() < 5e-3 * scale, net_moment  # roll, yaw and pitch
+
+
+def test_results_do_not_depend_on_the_wheel_radius_at_a_fixed_cg_height():
+    params = load_parameters("paper-fit")
+    peaks = [simulate(params.replace(wheel_radius_m=r), "paper", dt=2e-4).rope_tension.max()
+             for r in (0.7, 0.45)]
+    assert peaks[1] == pytest.approx(peaks[0], rel=5e-3)
+
+
+@pytest.mark.parametrize("slope", [0.0, 30.0])
+def test_idle_machine_stays_at_rest_in_a_pose_that_lifts_wheels(slope):
+    # Level ground, crane slewed to the side with the telescope out: the far wheels carry
+    # nothing, and must not hold sideways spring forces either.
+    params = load_parameters("paper-fit").replace(slope_percent=slope)
+    res = simulate(params, plan_with(SLEWED, duration=3.0), dt=2e-4)
+    assert res.wheel_loads[0].min() == 0.0  # a wheel is off the ground
+    assert res.tipped is None
+    if slope == 0.0:
+        assert res.rope_tension[0] == pytest.approx(params.si("pretension_kN"), rel=1e-3)
+    assert np.ptp(res.rope_tension) < 1e-3 * res.rope_tension[0]
+    moved = np.abs(res.states[:, :NQ] - res.states[0, :NQ]).max()
+    assert moved < 1e-6  # [m, rad]
+
+
+def test_rope_sag_mode_matches_taut_string_theory():
+    model, _ = compiled_integrator()
+    params = load_parameters("paper-fit").replace(slope_percent=80.0)
+    init, _, modal = parked_modes(model, params, parked_inputs(load_plan("idle")))
+    sag = [m for m in modal.modes if m.dominant[0][0] == "rope_sag" and m.frequency_hz > 0]
+    assert sag
+    f_model = sag[0].frequency_hz
+    f_string = 0.5 / params["rope_length_m"] * math.sqrt(
+        init.rope_tension / params["rope_linear_mass_kg_m"])
+    assert f_model == pytest.approx(f_string, rel=0.03)
+
+
+def test_mirrored_slews_give_mirrored_results():
+    params = load_parameters("paper-fit").replace(slope_percent=40.0)
+    runs = []
+    for sign in (1, -1):
+        plan = plan_with({"column": {"end_deg": sign * 60.0}}, duration=6.0)
+        runs.append(simulate(params, plan, dt=2e-4))
+    a, b = runs
+    assert b.rope_tension.max() == pytest.approx(a.rope_tension.max(), rel=1e-6)
+    roll_a, roll_b = a.displacement("body_roll"), b.displacement("body_roll")
+    assert np.abs(roll_a).max() > 1e-3
+    assert np.abs(roll_a + roll_b).max() < 1e-6 * np.abs(roll_a).max() + 1e-12
+
+
+def _overturning_ratio(model, params, u):
+    """Static overturning over restoring moment about the +z tipping line of the rigid,
+    upright machine (gravity of every machine mass, lever along z)."""
+    pos, _, mass = (np.asarray(v) for v in model.mass_points(np.zeros(2 * NQ + 12), u,
+                                                             np.append(params.vector(), 30.0)))
+    line = params["track_width_m"] / 2
+    moments = [m * (pos[2, j] - line) for j, m in enumerate(mass.ravel())
+               if model.mass_point_names[j].startswith(MACHINE)]
+    over = sum(m for m in moments if m > 0)
+    restore = -sum(m for m in moments if m < 0)
+    return over / restore
+
+
+@pytest.mark.parametrize("ratio,tips", [(1.2, True), (0.8, False)])
+def test_a_machine_past_its_static_tipping_limit_tips_over_and_one_within_does_not(ratio, tips):
+    model, _ = compiled_integrator()
+    # Level ground, the crane slewed slowly to the side with the telescope out.
+    moves = {"column": {"start_deg": 0.0, "end_deg": 90.0, "max_speed_deg_s": 10.0,
+                        "max_acceleration_deg_s2": 2.0, "max_braking_deg_s2": 2.0},
+             "boom": {"start_deg": 40.0, "end_deg": 40.0},
+             "handle": {"start_deg": 0.0, "end_deg": 0.0},
+             "telescope": {"start_m": 1.0, "end_m": 1.0}}
+    plan = plan_with(moves, duration=16.0)
+    end = plan_with(SLEWED)
+    # Stiff suspension, tyres and soil, so that the rigid machine's static limit is the
+    # one to hold the model to (with the reconstructed soft ones, the compliant roll of
+    # ~6 deg moves the c.g. outward and a rigid ratio of ~0.8 already tips: docs/validation.md).
+    base = load_parameters("paper-fit").replace(
+        slope_percent=0.0, suspension_stiffness_N_m=2e7, tyre_stiffness_y_N_m=1e7,
+        soil_stiffness_N_m=2e7)
+    u_end = parked_inputs(end)
+
+    def head_mass_for(target):
+        lo, hi = 100.0, 6000.0
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            r = _overturning_ratio(model, base.replace(head_mass_kg=mid), u_end)
+            lo, hi = (mid, hi) if r < target else (lo, mid)
+        return 0.5 * (lo + hi)
+
+    params = base.replace(head_mass_kg=head_mass_for(ratio))
+    res = simulate(params, plan, dt=2e-4)
+    if tips:
+        assert res.tipped is not None and res.tipped.side == "+z"
+        assert res.time[-1] < 16.0
+        assert res.summary()["tipped_over"] is True
+        assert "tips over towards +z" in res.tipped.describe()
+    else:
+        assert res.tipped is None and res.time[-1] == pytest.approx(16.0)
+        assert res.summary()["stability_margin_min"] > 0.0
+
+
+def test_newtons_law_total_momentum_change_equals_the_external_impulse():
+    """Machine (body, wheels, crane, head, winch): d/dt sum m v = gravity + ground forces +
+    the rope's pull on the drum, over the baseline run, from the exact kinematics of every
+    declared mass."""
+    model, _ = compiled_integrator()
+    params = load_parameters("paper-fit")
+    res = simulate(params, "paper", dt=1e-4, duration=7.0)
+    u = np.hstack([s for s in (res.plan.sample(res.time).q, res.plan.sample(res.time).qd,
+                               res.plan.sample(res.time).qdd)])
+    names = model.mass_point_names
+    sel = [j for j, n in enumerate(names) if n.startswith(MACHINE)]
+    every = 10
+    idx = np.arange(0, res.time.size, every)
+    momentum, force = [], []
+    p_model = res.initial.p
+    for i in idx:
+        x = res.states[i]
+        _, vel, mass = (np.asarray(v) for v in model.mass_points(x, u[i], p_model))
+        momentum.append((vel[:, sel] * mass.ravel()[sel]).sum(axis=1))
+        _, f = loads_on_the_machine(model, params, x, u[i], p_model)
+        force.append(f.sum(axis=0))
+    momentum, force = np.array(momentum), np.array(force)
+    # Trapezoidal impulse on the sampled grid.
+    dt = every * res.dt
+    impulse = np.vstack([np.zeros(3), np.cumsum(0.5 * (force[1:] + force[:-1]) * dt, axis=0)])
+    change = momentum - momentum[0]
+    for axis in (0, 1):
+        swing = np.ptp(change[:, axis])
+        assert swing > 0
+        assert np.abs(change[:, axis] - impulse[:, axis]).max() < 2e-3 * swing, axis
