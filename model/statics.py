@@ -72,31 +72,29 @@ def initial_state(model: HarvesterModel, params: ParameterSet, u0: np.ndarray) -
     pu = params.replace(tyre_damping_x_N_s_m=0.0, tyre_damping_z_N_s_m=0.0).vector()
     s_r0 = params.si("pretension_kN")
     qs, rest = ca.SX.sym("q", NQ), ca.SX.sym("L")
-    zero = ca.SX.zeros(NQ + NZ)
     st = model.statics
+    _, _, normal_s, _, _, patch_s = st(ca.vertcat(qs, ca.SX.zeros(NQ + NZ)), u0,
+                                      ca.vertcat(pu, rest))
+    wheels = _WheelSlips(patch_s, normal_s, params)
 
     # Step 1: no slip (patches where the tyres first touched), rope at S_r0; a wheel that
-    # the equilibrium lifts off carries nothing: its patch follows it (slip = patch).
-    patch_of = ca.Function("patch", [qs], [st(ca.vertcat(qs, zero), u0, np.append(pu, 0.0))[5]])
+    # the equilibrium lifts off carries nothing.
     c_rope = params.si("rope_modulus_GPa") * params.si("rope_metallic_area_mm2") / params.si(
         "rope_length_m")
     guess = np.concatenate([_settled_guess(params), [params.si("rope_length_m") - s_r0 / c_rope]])
     # A light rope sags: start from the taut-string sag of its own weight.
     m_rope = params["rope_linear_mass_kg_m"] * params["rope_length_m"]
     guess[INDEX["rope_sag"]] = m_rope * 9.81 * params["rope_length_m"] / (12 * s_r0)
-    settled = guess[:NQ].copy()
     airborne = np.zeros(6, dtype=bool)
     for _ in range(7):
-        slips = _slips(patch_of(qs), airborne)
+        slips = wheels.slips(np.zeros(6, dtype=bool), airborne)
         f, tension, *_ = st(ca.vertcat(qs, ca.SX.zeros(NQ), slips), u0, ca.vertcat(pu, rest))
         g1 = ca.Function("g1", [ca.vertcat(qs, rest)], [ca.vertcat(f, tension - s_r0)])
         sol1 = _newton(g1, guess, "no-slip equilibrium")
         q1, rest1 = sol1[:NQ], float(sol1[NQ])
         p_full = np.concatenate([pu, [rest1]])
-        z1 = np.asarray(ca.Function("z", [qs], [slips])(q1)).ravel()
-        x1 = np.concatenate([q1, np.zeros(NQ), z1])
-        _, t1, n1, tang1, lim1, _ = (np.asarray(v) for v in st(x1, u0, p_full))
-        n1 = n1.ravel()
+        x1, t1, n1, tang1, lim1 = _evaluate(st, wheels.slips_of(slips, qs, rest), q1, u0,
+                                            p_full)
         if np.all(n1 <= 0):
             raise EquilibriumError("no wheel touches the ground in the initial equilibrium")
         lifted = n1 <= 0
@@ -107,107 +105,135 @@ def initial_state(model: HarvesterModel, params: ParameterSet, u0: np.ndarray) -
     else:
         raise EquilibriumError("which wheels lift off in the initial equilibrium did not settle")
     p_model = np.concatenate([params.vector(), [rest1]])
-    use = np.linalg.norm(tang1, axis=0) / np.maximum(lim1.ravel(), 1e-12)
+    use = np.linalg.norm(tang1, axis=0) / np.maximum(lim1, 1e-12)
     if np.max(use) <= 1.0:
-        return InitialState(x1, p_model, rest1, float(t1.squeeze()), False, 0.0, use)
+        return InitialState(x1, p_model, rest1, t1, False, 0.0, use)
 
     # Step 2: wheels asked for more than their limit slip to it and the others take more,
     # until no wheel is overloaded; if every wheel slips, the machine slides and the rope
-    # (at the rest length of step 1) takes the rest. Along the slope a slipping wheel
-    # carries what its limit leaves beside its (elastic) lateral force.
-    # (a wheel in the air in step 1 slides the way the machine does)
-    sign_x = np.where(tang1[0] != 0, np.sign(tang1[0]), np.sign(tang1[0].sum()))
-    kx, kz = params.si("tyre_stiffness_x_N_m"), params.si("tyre_stiffness_z_N_m")
-    _, _, normal_s, _, _, patch_s = st(ca.vertcat(qs, ca.SX.zeros(NQ + NZ)), u0, p_full)
-    # A wheel in the air in step 1 comes down once the machine slides and the rope takes
-    # the load: it starts step 2 sliding (its force vanishes with its load if it stays up).
+    # (at the rest length of step 1) takes the rest. A wheel in the air in step 1 comes
+    # down once the machine slides and the rope takes the load: it starts step 2 sliding
+    # (its force vanishes with its load if it stays up).
+    wheels.sign_x = np.where(tang1[0] != 0, np.sign(tang1[0]), np.sign(tang1[0].sum()))
     slipping = (use > 1.0) | airborne
     airborne = np.zeros(6, dtype=bool)
-    q_prev = _slid_guess(settled, params, c_rope) if slipping.all() else q1
-    mu = params["wheel_friction"]
-
-    def slips_at(mu_k: float) -> ca.SX:
-        slips = []
-        for k in range(6):
-            px, pz = patch_s[0, k], patch_s[1, k]
-            if airborne[k]:
-                slips += [px, pz]
-            elif slipping[k]:
-                limit_k = mu_k * normal_s[k]
-                # (+1 N^2 keeps the root differentiable where a wheel lifts off, N -> 0)
-                f_x = sign_x[k] * ca.sqrt(ca.fmax(limit_k**2 - (kz * pz) ** 2, 0) + 1.0)
-                slips += [px - f_x / kx, ca.SX(0)]
-            else:
-                slips += [ca.SX(0), ca.SX(0)]
-        return ca.vertcat(*slips)
-
-    def solve_at(mu_k: float, start: np.ndarray) -> np.ndarray:
-        x2 = ca.vertcat(qs, ca.SX.zeros(NQ), slips_at(mu_k))
-        g2 = ca.Function("g2", [qs], [st(x2, u0, p_full)[0]])
-        return _newton(g2, start, "equilibrium with slipping wheels at their friction limit")
-
+    q_prev = q1
     for _ in range(10):
-        slips = slips_at(mu)
-        try:
-            q2 = solve_at(mu, q_prev)
-        except EquilibriumError:
-            # Continuation in the friction: a lower mu lets the rope take more of the load
-            # and is in Newton's reach; walk back up from there.
-            q2 = q_prev
-            for mu_k in mu * np.array([0.6, 0.7, 0.8, 0.9, 1.0]):
-                q2 = solve_at(float(mu_k), q2)
-        z2 = np.asarray(ca.Function("z", [qs], [slips])(q2)).ravel()
-        x2n = np.concatenate([q2, np.zeros(NQ), z2])
-        _, t2, _, tang2, lim2, _ = (np.asarray(v) for v in st(x2n, u0, p_full))
-        use2 = np.linalg.norm(tang2, axis=0) / np.maximum(lim2.ravel(), 1e-12)
-        lifted = np.asarray(st(x2n, u0, p_full)[2]).ravel() <= 0
+        slips = wheels.slips(slipping, airborne)
+        if slipping.all():
+            q2 = _solve_sliding(st, slips, qs, rest, u0, params, pu, rest1)
+        else:
+            f2 = st(ca.vertcat(qs, ca.SX.zeros(NQ), slips), u0, ca.vertcat(pu, rest))[0]
+            g2 = ca.Function("g2", [qs], [ca.substitute(f2, rest, rest1)])
+            q2 = _newton(g2, q_prev, "equilibrium with slipping wheels at their friction limit")
+        x2, t2, n2, tang2, lim2 = _evaluate(st, wheels.slips_of(slips, qs, rest), q2, u0,
+                                            p_full)
+        use2 = np.linalg.norm(tang2, axis=0) / np.maximum(lim2, 1e-12)
+        lifted = n2 <= 0
         newly = (use2 > 1.0 + 1e-9) & ~slipping & ~lifted
         if not newly.any() and np.array_equal(lifted, airborne):
             break
-        if not slipping.all() and (slipping | newly | lifted).all():
-            # Every wheel at its limit or lifted: the machine slides until the rope holds
-            # it. Start that solve afresh (all wheels down, sliding) near its answer.
-            slipping[:] = True
-            airborne = np.zeros(6, dtype=bool)
-            q_prev = _slid_guess(settled, params, c_rope)
-            continue
         slipping |= newly
         airborne = lifted
         q_prev = q2
     else:
         raise EquilibriumError("the friction redistribution among the wheels did not settle")
     saturated = bool((slipping | airborne).all())  # a wheel in the air holds nothing
-    return InitialState(x2n, p_model, rest1, float(t2.squeeze()), saturated,
-                        float(q2[0] - q1[0]), use)
+    return InitialState(x2, p_model, rest1, t2, saturated, float(q2[0] - q1[0]), use)
 
 
-def _slid_guess(q: np.ndarray, params: ParameterSet, c_rope: float) -> np.ndarray:
-    """Where Newton starts when every wheel slips: the settled (level, unsheared) state
-    moved down the slope by the rope stretch that the friction-limited balance needs, with
-    the rope's sag at that tension. (The no-slip state of step 1 is far outside Newton's
-    reach on steep slopes: the rope nearly slack, the machine pitched onto its front
-    wheels with the rear ones in the air.)"""
+class _WheelSlips:
+    """The slip states of the static solves, one rule per wheel: stuck where the tyre
+    first touched (slip 0), in the air (slip = patch: no tangential force), or slipping
+    at its friction limit along x (direction ``sign_x``) beside its elastic lateral force."""
+
+    def __init__(self, patch: ca.SX, normal: ca.SX, params: ParameterSet) -> None:
+        self.patch, self.normal = patch, normal
+        self.mu = params["wheel_friction"]
+        self.kx, self.kz = params.si("tyre_stiffness_x_N_m"), params.si("tyre_stiffness_z_N_m")
+        self.sign_x = np.ones(6)
+
+    def slips(self, slipping: np.ndarray, airborne: np.ndarray) -> ca.SX:
+        out = []
+        for k in range(6):
+            px, pz = self.patch[0, k], self.patch[1, k]
+            if airborne[k]:
+                out += [px, pz]
+            elif slipping[k]:
+                limit = self.mu * self.normal[k]
+                # (+1 N^2 keeps the root differentiable where a wheel lifts off, N -> 0)
+                f_x = self.sign_x[k] * ca.sqrt(ca.fmax(limit**2 - (self.kz * pz) ** 2, 0) + 1.0)
+                out += [px - f_x / self.kx, ca.SX(0)]
+            else:
+                out += [ca.SX(0), ca.SX(0)]
+        return ca.vertcat(*out)
+
+    @staticmethod
+    def slips_of(slips: ca.SX, qs: ca.SX, rest: ca.SX) -> ca.Function:
+        return ca.Function("z", [qs, rest], [slips])
+
+
+def _evaluate(st: ca.Function, slips: ca.Function, q: np.ndarray, u0: np.ndarray,
+              p_full: np.ndarray) -> tuple[np.ndarray, float, np.ndarray, np.ndarray,
+                                           np.ndarray]:
+    """State, rope tension, normal loads, tangential forces and limits of a solved pose."""
+    z = np.asarray(slips(q, p_full[-1])).ravel()
+    x = np.concatenate([q, np.zeros(NQ), z])
+    _, tension, normal, tang, limit, _ = (np.asarray(v) for v in st(x, u0, p_full))
+    return x, float(tension.squeeze()), normal.ravel(), tang, limit.ravel()
+
+
+def _solve_sliding(st: ca.Function, slips: ca.SX, qs: ca.SX, rest: ca.SX, u0: np.ndarray,
+                   params: ParameterSet, pu: np.ndarray, rest1: float) -> np.ndarray:
+    """Equilibrium with every wheel at its friction limit and the rope at ``rest1``.
+
+    Where the machine sits along the slope is then set by the rope's stretch alone, a
+    soft direction that Newton's method from a far start (the rope slack, the machine on
+    its front wheels) cannot find. So first the machine is held where it starts (its
+    c.g. along x fixed) and the rope's rest length is solved instead; then it is moved as
+    a whole down the slope by the difference of the two rest lengths, to the answer's
+    doorstep, and released. The held solve starts settled on all wheels, the rope's sag
+    that of the statically needed tension.
+    """
+    start = _settled_guess(params)
     a = np.arctan(params["slope_percent"] / 100)
-    weight = params["harvester_mass_kg"] * 9.81
-    s_r0 = params.si("pretension_kN")
-    need = max(weight * (np.sin(a) - params["wheel_friction"] * np.cos(a)), s_r0)
-    dx = (need - s_r0) / c_rope
+    need = max(params["harvester_mass_kg"] * 9.81 * (np.sin(a) - params["wheel_friction"]
+                                                    * np.cos(a)), params.si("pretension_kN"))
+    m_rope = params["rope_linear_mass_kg_m"] * params["rope_length_m"]
+    start[INDEX["rope_sag"]] = m_rope * 9.81 * np.cos(a) * params["rope_length_m"] / (12 * need)
+    f = st(ca.vertcat(qs, ca.SX.zeros(NQ), slips), u0, ca.vertcat(pu, rest))[0]
+    i_x = INDEX["body_x"]
+    held = ca.Function("held", [ca.vertcat(qs, rest)], [ca.vertcat(f, qs[i_x] - start[i_x])])
+    # The rest length that gives the needed tension at the start (tension is linear in it).
+    c_rope = params.si("rope_modulus_GPa") * params.si("rope_metallic_area_mm2") / params.si(
+        "rope_length_m")
+    stretched = ca.Function("t", [qs, rest], [st(ca.vertcat(qs, ca.SX.zeros(NQ), slips), u0,
+                                                 ca.vertcat(pu, rest))[1]])
+    rest0 = (float(stretched(start, 0.0)) - need) / c_rope
+    sol = _newton(held, np.append(start, rest0),
+                  "equilibrium with every wheel sliding (machine held in place)")
+    q_held, rest_held = sol[:NQ], float(sol[NQ])
+    e0x = _chord_x(params)
+    free = ca.Function("free", [qs], [ca.substitute(f, rest, rest1)])
+    return _newton(free, _shifted(q_held, (rest1 - rest_held) / -e0x, e0x),
+                   "equilibrium with every wheel sliding at its friction limit")
+
+
+def _chord_x(params: ParameterSet) -> float:
+    """x component of the unloaded rope chord's direction, winch -> anchor (< 0)."""
+    dy = (params["anchor_attachment_height_m"] - params["cg_height_m"]) - params["winch_y_m"]
+    return -np.sqrt(params["rope_length_m"] ** 2 - dy**2) / params["rope_length_m"]
+
+
+def _shifted(q: np.ndarray, dx: float, e0x: float) -> np.ndarray:
+    """The machine (body, wheels, crane, head; not the tree) moved by ``dx`` down the
+    slope, the winch drum with it (its coordinate runs along the rope chord)."""
     out = q.copy()
     for name, i in INDEX.items():
         if name.endswith("_x") and not name.startswith("tree"):
             out[i] += dx
-    dy = (params["anchor_attachment_height_m"] - params["cg_height_m"]) - params["winch_y_m"]
-    e0x = -np.sqrt(params["rope_length_m"] ** 2 - dy**2) / params["rope_length_m"]
     out[INDEX["winch"]] += dx * e0x
-    m_rope = params["rope_linear_mass_kg_m"] * params["rope_length_m"]
-    out[INDEX["rope_sag"]] = m_rope * 9.81 * np.cos(a) * params["rope_length_m"] / (12 * need)
     return out
-
-
-def _slips(patch: ca.SX, airborne: np.ndarray) -> ca.SX:
-    """Slip states of step 1: zero (stuck where the tyre first touched) or, for a wheel
-    in the air, its patch itself (no tangential force)."""
-    return ca.vertcat(*(patch[:, k] if airborne[k] else ca.SX.zeros(2) for k in range(6)))
 
 
 def _settled_guess(params: ParameterSet) -> np.ndarray:
