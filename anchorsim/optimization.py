@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from model import anchor_tree
 from model.simulation import SimulationResult, simulate
 from optimize import InfeasibleSiteError, Optimum, Site, optimize_site
 from optimize.evaluate import BETA_KN, NLP_DT
@@ -161,8 +162,9 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
     diagnosis = []
     limit = opt.peak_limit_kN
     if kf["rope_tension_max_kN"] > limit * 1.001:
-        which = "anchor" if site.params["anchor_capacity_kN"] / site.anchor_safety_factor < (
-            site.params["rope_breaking_force_kN"] / site.rope_safety_factor) else "rope"
+        anchor = anchor_tree.capacity_kN(site.params.values) / site.anchor_safety_factor
+        rope = site.params["rope_breaking_force_kN"] / site.rope_safety_factor
+        which = "anchor" if anchor < rope else "rope"
         if which == "anchor":
             diagnosis.append(
                 f"anchor margin at best {kf['anchor_safety_factor_min']:.2f} < "

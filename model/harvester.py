@@ -32,6 +32,7 @@ import casadi as ca
 from trajectories import CraneGeometry
 from trajectories.kinematics import head_position
 
+from . import anchor_tree
 from .coordinates import INDEX, NQ, NZ
 from .elements import (
     Damper,
@@ -325,8 +326,13 @@ def build_model() -> HarvesterModel:
                                par("head_mount_damping_N_s_m")))
 
     # --- winch, rope and anchor tree
+    # The tree stands vertical (slope frame: up = -g_dir) on its root plate, at the point
+    # of the ground that puts the tie point a rope length from the winch's exit; it leans
+    # as a rigid stem about the plate, downhill along the horizontal h_dir (MODEL.md §10).
+    up, h_dir = -g_dir, ca.vertcat(cos_a, sin_a, 0)
+    h_tie, h_tree = par("anchor_attachment_height_m"), par("anchor_cg_height_m")
     w_exit0 = ca.vertcat(par("winch_x_m"), par("winch_y_m"), 0)
-    y_attach = -h_cg + par("anchor_attachment_height_m")
+    y_attach = -h_cg + h_tie * cos_a
     dy = y_attach - w_exit0[1]
     a0 = ca.vertcat(w_exit0[0] - ca.sqrt(par("rope_length_m") ** 2 - dy**2), y_attach, 0)
     e0 = (a0 - w_exit0) / par("rope_length_m")  # chord direction, winch -> anchor
@@ -340,17 +346,31 @@ def build_model() -> HarvesterModel:
         Spring("winch frame", winch - along_mount, par("winch_frame_stiffness_N_m"),
                par("winch_frame_damping_N_s_m")),
     ]
-    h_tree = par("anchor_cg_height_m")
-    eps_at = par("anchor_attachment_height_m") / h_tree  # root-plate lean: rigid stem
-    tree = qv("tree")
-    r_attach = a0 + ca.vertcat(eps_at * tree, 0, 0)
+    # Before it uproots the stem leans at most by the plate's failure rotation (2.5 deg by
+    # default; in the baseline under 1 deg, tests/test_anchor_tree.py): its points move
+    # along h_dir linear in the lean, and the leaning weight's moment -m g h_cg lean enters
+    # the plate's stiffness, exact to second order in the lean (relative error < 1e-3 at
+    # 2.5 deg). This keeps the tree's mass constant in M: ~700 fewer instructions per
+    # right-hand side than the exact rotation.
+    root = a0 - h_tie * up
+    lean = qv("tree") / h_tree  # the coordinate is the c.g.'s displacement along h_dir
+    stem = up + lean * h_dir
+    r_attach = root + h_tie * stem
+    m_tree = anchor_tree.stem_mass(par("anchor_tree_diameter_m"), par("anchor_tree_height_m"),
+                                   par("anchor_wood_density_kg_m3"),
+                                   par("anchor_stem_form_factor"))
+    m_crit = anchor_tree.critical_moment(par("anchor_c_reg_N_m_kg"), m_tree)
+    k_lean = anchor_tree.lean_stiffness(m_crit, par("anchor_root_plate_failure_rotation_deg"),
+                                        par("anchor_stem_modulus_GPa"),
+                                        par("anchor_tree_diameter_m"), h_tie)
+    k_net = k_lean - m_tree * G * h_tree  # less the leaning weight's moment
+    b_lean = anchor_tree.lean_damping(par("anchor_damping_ratio"), k_net, m_tree * h_tree**2)
+    capacity = ca.if_else(par("anchor_capacity_kN") > 0, par("anchor_capacity_kN"),
+                          anchor_tree.tie_point_capacity(m_crit, h_tie))
     elements += [
-        # The tree's weight is carried by its roots and not part of its leaning stiffness.
-        MassPoint("anchor tree", par("anchor_mass_kg"),
-                  a0 + ca.vertcat(tree, h_tree - par("anchor_attachment_height_m"), 0),
-                  weighed=False),
-        Spring("anchor tree lean", tree, par("anchor_rotational_stiffness_N_m_rad") / h_tree**2,
-               par("anchor_damping_N_s_m")),
+        # The weight's moment about the plate is in the spring (above), not in V.
+        MassPoint("anchor tree", m_tree, root + h_tree * stem, weighed=False),
+        Spring("anchor tree root plate", lean, k_net, b_lean),
     ]
     chord = r_attach - r_drum
     length = ca.norm_2(chord)
@@ -397,7 +417,11 @@ def build_model() -> HarvesterModel:
 
     # --- outputs (SI): eqn. 12-16, the operational load (MODEL.md §5) and more
     tangent = -chord / length + 6 * sag / length * n0  # rope leaving the anchor, downhill
-    cos_psi = ca.fabs(tangent[0]) / ca.norm_2(tangent)
+    t_hat = tangent / ca.norm_2(tangent)
+    cos_psi = ca.fabs(t_hat[0])  # the paper's psi_L: to the slope's x axis
+    # The pull's share perpendicular to the (leaning) stem turns the root plate.
+    stem_hat = stem / ca.norm_2(stem)
+    sin_stem = ca.sqrt(ca.fmax(1 - ca.dot(t_hat, stem_hat) ** 2, 0))
     # The head's nominal acceleration: the swing arm is a constant offset of the pivot.
     f_op = m_head * (g_vec - pts_dd[0:3])
     axis = ca.vertcat(-ca.sin(lq[0]), 0, ca.cos(lq[0]))  # boom pivot axis, horizontal
@@ -418,8 +442,10 @@ def build_model() -> HarvesterModel:
         "rope_tension_N": tension,
         "rope_stress_Pa": tension / area,
         "rope_safety_factor": par("rope_breaking_force_kN") / ca.fmax(tension, 1e-9),
-        "anchor_safety_factor": par("anchor_capacity_kN") / ca.fmax(tension * cos_psi, 1e-9),
+        "anchor_safety_factor": capacity / ca.fmax(tension * sin_stem, 1e-9),
         "rope_angle_at_anchor_rad": ca.acos(ca.fmin(cos_psi, 1.0)),
+        "rope_angle_to_stem_rad": ca.acos(ca.fmin(ca.fmax(ca.dot(t_hat, stem_hat), -1), 1)),
+        "anchor_lean_rad": lean,
         **{f"wheel{k + 1}_load_N": n for k, n in enumerate(normal_loads)},
         **{f"wheel{k + 1}_friction_use": ca.norm_2(t) / ca.fmax(lim, 1e-9)
            for k, (t, lim) in enumerate(zip(tangential, limits, strict=True))},

@@ -126,13 +126,16 @@ DEFINITIONS: tuple[ParameterDef, ...] = (
     _d("pretension_kN", "rope", "kN", 1e3, 0, INF, True, "pre-tension of the rope S_r0 (> 0: the rope hangs under its own weight)"),
     # anchor tree
     _d("anchor_tree_height_m", "anchor", "m", 1.0, 0, INF, True, "anchor tree height H_at"),
-    _d("anchor_tree_diameter_m", "anchor", "m", 1.0, 0, INF, True, "anchor tree diameter D_at"),
-    _d("anchor_mass_kg", "anchor", "kg", 1.0, 0, INF, True, "anchor tree mass M_at (concentrated at its c.g.)"),
-    _d("anchor_cg_height_m", "anchor", "m", 1.0, 0, INF, True, "height of the anchor tree's c.g."),
-    _d("anchor_attachment_height_m", "anchor", "m", 1.0, 0, INF, True, "height at which the rope is tied to the tree"),
-    _d("anchor_rotational_stiffness_N_m_rad", "anchor", "N m/rad", 1.0, 0, INF, True, "stiffness of the tree (root plate and stem) against leaning"),
-    _d("anchor_damping_N_s_m", "anchor", "N s/m", 1.0, 0, INF, False, "damping of the tree at its c.g. beta_at"),
-    _d("anchor_capacity_kN", "anchor", "kN", 1e3, 0, INF, True, "critical uprooting force of the anchor F_at"),
+    _d("anchor_tree_diameter_m", "anchor", "m", 1.0, 0, INF, True, "anchor tree diameter D_at (at breast height)"),
+    _d("anchor_cg_height_m", "anchor", "m", 1.0, 0, INF, True, "height of the anchor tree's c.g. above its root plate"),
+    _d("anchor_attachment_height_m", "anchor", "m", 1.0, 0, INF, True, "height at which the rope is tied to the stem h_tie"),
+    _d("anchor_wood_density_kg_m3", "anchor", "kg/m3", 1.0, 0, INF, True, "fresh (green) wood density of the stem"),
+    _d("anchor_stem_form_factor", "anchor", "-", 1.0, 0, 1, True, "stem volume over the cylinder pi/4 D^2 H"),
+    _d("anchor_c_reg_N_m_kg", "anchor", "N m/kg", 1.0, 0, INF, True, "root-plate anchorage: critical turning moment per kg of stem, M_crit = C_reg m_stem"),
+    _d("anchor_root_plate_failure_rotation_deg", "anchor", "deg", math.pi / 180, 0, 90, True, "root-plate rotation at which M_crit is reached (secant stiffness M_crit / theta)"),
+    _d("anchor_stem_modulus_GPa", "anchor", "GPa", 1e9, 0, INF, True, "bending modulus of the fresh stem (its bending below the tie point)"),
+    _d("anchor_damping_ratio", "anchor", "-", 1.0, 0, 1, False, "modal damping ratio of the tree's leaning mode"),
+    _d("anchor_capacity_kN", "anchor", "kN", 1e3, 0, INF, False, "uprooting force at the tie point F_at, perpendicular to the stem; 0: from the root plate, M_crit / h_tie"),
 )
 # fmt: on
 DEFINITION_BY_KEY: Mapping[str, ParameterDef] = MappingProxyType({d.key: d for d in DEFINITIONS})

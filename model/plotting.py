@@ -11,6 +11,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
+from . import anchor_tree
 from .simulation import SimulationResult, oscillation_ranges
 
 # The paper's four 0.05 s windows (Fig. S3-S5): boom alone, all four links, peak load,
@@ -46,9 +47,9 @@ def fig_rope_tension(res: SimulationResult, required_rope: float = 2.0,
                label=f"pre-tension {p['pretension_kN']:g} kN")
     ax.axhline(p["rope_breaking_force_kN"] / required_rope, color="C3", ls="--",
                label=f"rope limit T_r / [n_r={required_rope:g}]")
-    cos_psi = np.cos(np.radians(df["rope_angle_at_anchor_deg"].mean()))
-    ax.axhline(p["anchor_capacity_kN"] / (required_anchor * cos_psi), color="C1", ls="--",
-               label=f"anchor limit F_at / ([n_at={required_anchor:g}] cos psi)")
+    sin_stem = np.sin(np.radians(df["rope_angle_to_stem_deg"].mean()))
+    ax.axhline(anchor_tree.capacity_kN(p.values) / (required_anchor * sin_stem), color="C1",
+               ls="--", label=f"anchor limit F_at / ([n_at={required_anchor:g}] sin phi_stem)")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("rope tension [kN]")
     ax.set_title(f"Rope tension at {p['slope_percent']:.1f} % slope "

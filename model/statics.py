@@ -221,7 +221,9 @@ def _solve_sliding(st: ca.Function, slips: ca.SX, qs: ca.SX, rest: ca.SX, u0: np
 
 def _chord_x(params: ParameterSet) -> float:
     """x component of the unloaded rope chord's direction, winch -> anchor (< 0)."""
-    dy = (params["anchor_attachment_height_m"] - params["cg_height_m"]) - params["winch_y_m"]
+    a = np.arctan(params["slope_percent"] / 100)  # the tie point on a vertical stem
+    dy = (params["anchor_attachment_height_m"] * np.cos(a) - params["cg_height_m"]
+          - params["winch_y_m"])
     return -np.sqrt(params["rope_length_m"] ** 2 - dy**2) / params["rope_length_m"]
 
 

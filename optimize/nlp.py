@@ -22,6 +22,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from model import anchor_tree
 from model.simulation import parked_inputs
 from model.statics import static_need
 from trajectories import LINK_BY_NAME, LINK_NAMES, LinkMotion, MotionPlan
@@ -354,10 +355,12 @@ class Optimum:
     converged: bool = False  # some start met IPOPT's optimality tolerance
 
 
-def peak_limit_kN(site: Site, cos_psi: float = 1.0) -> tuple[float, str]:
-    """Largest peak tension the margins allow [kN], and which margin sets it."""
+def peak_limit_kN(site: Site, sin_to_stem: float = 1.0) -> tuple[float, str]:
+    """Largest peak tension the margins allow [kN], and which margin sets it (the anchor's
+    for a pull at the angle whose sine to the stem is ``sin_to_stem``; 1: the worst)."""
     rope = site.params["rope_breaking_force_kN"] / site.rope_safety_factor
-    anchor = site.params["anchor_capacity_kN"] / (site.anchor_safety_factor * cos_psi)
+    anchor = anchor_tree.capacity_kN(site.params.values) / (site.anchor_safety_factor
+                                                            * sin_to_stem)
     return (rope, "rope") if rope <= anchor else (anchor, "anchor")
 
 
@@ -380,7 +383,7 @@ def check_statics(site: Site, ev: Evaluator) -> tuple[float, np.ndarray]:
     if floor > limit:
         p = site.params
         achievable_r = p["rope_breaking_force_kN"] / floor
-        achievable_a = p["anchor_capacity_kN"] / floor
+        achievable_a = anchor_tree.capacity_kN(p.values) / floor
         diag = {
             "static_rope_tension_kN": need,
             "lowest_possible_peak_kN": floor,
@@ -396,7 +399,8 @@ def check_statics(site: Site, ev: Evaluator) -> tuple[float, np.ndarray]:
                    f"holding the machine on this slope takes at least {floor:.1f} kN in the "
                    f"rope whatever the pre-tension or timing, so an anchor resisting at least "
                    f"{site.anchor_safety_factor * floor:.1f} kN (this one: "
-                   f"{p['anchor_capacity_kN']:g} kN), or a second anchor, is needed")
+                   f"{anchor_tree.capacity_kN(p.values):.3g} kN), or a second anchor, is "
+                   "needed")
         else:
             msg = (f"rope margin at best {achievable_r:.2f} < {site.rope_safety_factor:g}: a "
                    f"rope with a breaking force of at least "
@@ -446,8 +450,8 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
     lay = layout(site, mode)
     counter = {"simulations": 0, "gradients": 0}
     base_run = ev.run(lay.fixed)
-    cos_psi = _max_cos_psi(ev, base_run)
-    limit, _ = peak_limit_kN(site, cos_psi)
+    sin_stem = _max_sin_to_stem(ev, base_run)
+    limit, _ = peak_limit_kN(site, sin_stem)
     z = ca.MX.sym("z", len(lay.names))
     extra_g, extra_lo, extra_hi, extra_names = _analytic_constraints(site, lay, z)
     wheel_lo = -np.inf if site.allow_wheel_lift_off else site.min_wheel_load_kN
@@ -517,15 +521,16 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
         simulations=counter["simulations"], gradients=counter["gradients"], active=active,
         peak_limit_kN=limit, plan=export_plan(site, cand),
         baseline_plan=export_plan(site, lay.fixed), mode=mode, z=z_opt,
-        names=lay.names, extra={"feasible": feasible, "cos_psi_max": cos_psi,
+        names=lay.names, extra={"feasible": feasible, "sin_to_stem_max": sin_stem,
                                 "starts": len(starts),
                                 "end_pose_min_wheel_load_kN": float(end_loads.min())},
     )
 
 
-def _max_cos_psi(ev: Evaluator, run: Run) -> float:
-    i = ev.model.output_names.index("rope_angle_at_anchor_rad")
-    return float(np.cos(run.Y[:, i]).max())
+def _max_sin_to_stem(ev: Evaluator, run: Run) -> float:
+    """The pull's largest share perpendicular to the anchor's stem over the run."""
+    i = ev.model.output_names.index("rope_angle_to_stem_rad")
+    return float(np.abs(np.sin(run.Y[:, i])).max())
 
 
 def export_plan(site: Site, cand: Candidate) -> MotionPlan:

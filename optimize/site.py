@@ -40,13 +40,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from model import anchor_tree
 from model.parameters import ParameterError, ParameterSet, parameters_from_mapping
 from trajectories import LINK_BY_NAME, LINK_NAMES, MotionPlan, load_plan
 
-# Root-plate anchorage, M_crit = C_reg * stem mass (ForestGALES; MODEL.md §7).
+# Root-plate anchorage by species (ForestGALES; MODEL.md §7): the tree's parameters that a
+# site file's ``species`` sets; the model derives stiffness and capacity from them.
 SPECIES: dict[str, dict[str, float]] = {
-    # C_reg [N m/kg]: middle of 112-161; fresh wood density [kg/m3]; stem form factor [-]
-    "norway_spruce": {"c_reg_N_m_kg": 136.0, "density_kg_m3": 800.0, "form_factor": 0.45},
+    # C_reg: middle of 112-161 N m/kg; fresh wood density; stem form factor
+    "norway_spruce": {"anchor_c_reg_N_m_kg": 136.0, "anchor_wood_density_kg_m3": 800.0,
+                      "anchor_stem_form_factor": 0.45},
 }
 
 
@@ -136,13 +139,21 @@ def _only(table: dict, allowed: tuple[str, ...], where: str) -> None:
 
 def anchor_capacity_kN(species: str, diameter_m: float, height_m: float,
                        attachment_height_m: float) -> float:
-    """Uprooting force at the tie point [kN]: ``C_reg * stem mass / h`` (ForestGALES)."""
+    """Uprooting force at the tie point [kN]: ``C_reg * stem mass / h`` (ForestGALES),
+    by the model's own formulas (``model.anchor_tree``)."""
+    tree = anchor_tree.properties({
+        **_species(species), "anchor_tree_diameter_m": diameter_m,
+        "anchor_tree_height_m": height_m, "anchor_attachment_height_m": attachment_height_m,
+        "anchor_cg_height_m": 0.4 * height_m, "anchor_root_plate_failure_rotation_deg": 2.5,
+        "anchor_stem_modulus_GPa": 12.0, "anchor_capacity_kN": 0.0})
+    return tree["capacity_from_root_plate_N"] / 1e3
+
+
+def _species(species: str) -> dict[str, float]:
     if species not in SPECIES:
         raise ParameterError(f"anchor: unknown species '{species}' "
                              f"(known: {', '.join(SPECIES)})")
-    s = SPECIES[species]
-    stem = s["density_kg_m3"] * s["form_factor"] * math.pi / 4 * diameter_m**2 * height_m
-    return s["c_reg_N_m_kg"] * stem / attachment_height_m / 1e3
+    return SPECIES[species]
 
 
 def baseline_site(base: str = "paper", **requirements: Any) -> Site:
@@ -195,7 +206,8 @@ def site_from_mapping(data: dict[str, Any], source: str) -> Site:
         if missing:
             raise ParameterError(f"{source} [anchor]: a tree needs {', '.join(missing)}")
         d, h, ha = (_num(anchor[k], f"{source} [anchor] {k}") for k in need)
-        extra.update(anchor_capacity_kN=anchor_capacity_kN(anchor["species"], d, h, ha),
+        # The model derives the capacity (and the stiffness) from the tree: capacity 0.
+        extra.update(_species(anchor["species"]), anchor_capacity_kN=0.0,
                      anchor_tree_diameter_m=d, anchor_tree_height_m=h,
                      anchor_attachment_height_m=ha)
         capacity_source = f"M_crit = C_reg x stem mass ({anchor['species']})"

@@ -51,8 +51,9 @@ def test_static_equilibrium_matches_hand_force_balance(name, slope):
     weight_x = total_mass(params) * G * math.sin(a)
     assert rope_x + tangential_x == pytest.approx(weight_x, rel=2e-3)
     # Normal to it: the wheel loads carry the weight component and the rope's pull towards
-    # the ground (it runs from the winch down to the tie point on the tree).
-    drop = params["winch_y_m"] + params["cg_height_m"] - params["anchor_attachment_height_m"]
+    # the ground (it runs from the winch down to the tie point on the vertical stem).
+    drop = (params["winch_y_m"] + params["cg_height_m"]
+            - params["anchor_attachment_height_m"] * math.cos(a))
     normal = sum(y[f"wheel{k}_load_N"] for k in range(1, 7))
     expected = total_mass(params) * G * math.cos(a) + y["rope_tension_N"] * drop / 30.0
     assert normal == pytest.approx(expected, rel=1e-3)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from anchorsim.cli import EXIT_UNSAFE, main
+from model.anchor_tree import capacity_kN
 from model.parameters import ParameterError
 from model.simulation import parked_inputs
 from optimize import anchor_capacity_kN, baseline_site, export_plan, load_site
@@ -110,8 +111,13 @@ def test_paper_site_is_infeasible_with_the_anchor_needed(tmp_path, capsys):
     out = tmp_path / "opt"
     assert main(["optimize", "--out", str(out)]) == EXIT_UNSAFE
     err = capsys.readouterr().err
-    # Statics: ~30.1 kN hold the machine (MODEL.md §9), so F_at = 41 kN gives n_at <= 1.36.
-    assert "anchor margin at best 1.36 < 2" in err and "kN (this one: 41 kN)" in err
+    # Statics: ~30.1 kN hold the machine (MODEL.md §9), so F_at = 41 kN gives n_at <= ~1.36.
+    import re
+
+    best = float(re.search(r"anchor margin at best ([0-9.]+) < 2", err).group(1))
+    needed = float(re.search(r"an anchor resisting at least ([0-9.]+) kN", err).group(1))
+    assert needed / 2 == pytest.approx(30.1, rel=0.01)
+    assert best == pytest.approx(41 / (needed / 2), abs=0.006) and "(this one: 41 kN)" in err
     rec = json.loads((out / "optimum.json").read_text())
     assert rec["status"] == "infeasible"
     # (60.1 kN with the ground forces at the patches; 60.2 kN before, at the wheel centres)
@@ -190,7 +196,9 @@ def test_the_example_site_file_loads():
 
     site = load_site(Path(__file__).parent.parent / "examples" / "site.toml")
     assert site.params["slope_percent"] == 60
-    assert site.params["anchor_capacity_kN"] == pytest.approx(
+    # a tree: the model derives its capacity (0 = no override) by the same formulas
+    assert site.params["anchor_capacity_kN"] == 0.0
+    assert capacity_kN(site.params.values) == pytest.approx(
         anchor_capacity_kN("norway_spruce", 0.4, 26.0, 1.0))
     assert site.rules[0].link == "column" and site.rules[0].after_end
 

@@ -73,12 +73,15 @@ VALUES: dict[str, tuple[float, str]] = {
     # anchor tree
     "anchor_tree_height_m": (26.0, f"{PAPER}: H_at"),
     "anchor_tree_diameter_m": (0.4, f"{PAPER}: D_at"),
-    "anchor_mass_kg": (1200.0, "estimate: stem volume 0.45 x pi/4 x 0.4^2 x 26 m3 x ~800 kg/m3 fresh spruce"),
-    "anchor_cg_height_m": (10.0, "estimate: ~0.4 of the tree height"),
+    "anchor_cg_height_m": (10.0, "estimate: ~0.4 of the tree height (stem and crown)"),
     "anchor_attachment_height_m": (1.0, "estimate: rope tied about 1 m above ground"),
-    "anchor_rotational_stiffness_N_m_rad": (5.0e6, "estimate: root plate of a 40 cm spruce, M_crit ~ 150 kN m reached at ~2-3 deg"),
-    "anchor_damping_N_s_m": (5.0e3, "estimate: ~10 % damping of the tree's leaning mode"),
-    "anchor_capacity_kN": (41.0, "derived from paper Tab. 3: F_at / cos psi_L = 2.1 x 19.5 = 3.1 x 13.2 kN"),
+    "anchor_wood_density_kg_m3": (800.0, "literature: fresh Norway spruce ~750-850 kg/m3"),
+    "anchor_stem_form_factor": (0.45, "literature: stem form factor of Norway spruce ~0.42-0.48"),
+    "anchor_c_reg_N_m_kg": (136.0, "literature: ForestGALES C_reg for Norway spruce 112-161 N m/kg, middle (MODEL.md §7)"),
+    "anchor_root_plate_failure_rotation_deg": (2.5, "literature: static pulling tests, root plates reach their maximum turning moment at ~2-3 deg stem-base inclination (Wessolly's tipping curve)"),
+    "anchor_stem_modulus_GPa": (12.0, "literature: fresh Norway spruce stem modulus 10.6-15.6 GPa (MODEL.md §7)"),
+    "anchor_damping_ratio": (0.10, "estimate: ~10 % damping of a tree's leaning mode (pulling-test release and sway decay)"),
+    "anchor_capacity_kN": (41.0, "derived from paper Tab. 3: F_at / cos psi_L = 2.1 x 19.5 = 3.1 x 13.2 kN (the root-plate rule would give 163 kN at a 1 m tie point; docs/model.md)"),
 }
 
 
