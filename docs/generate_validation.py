@@ -8,9 +8,11 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
+
 from anchorsim import __version__
 from model.harvester import G
-from model.modes import parked_modes
+from model.modes import parked_modes, rk4_step_bound
 from model.parameters import load_parameters
 from model.plotting import fig_rope_tension
 from model.simulation import compiled_integrator, parked_inputs, simulate
@@ -27,7 +29,7 @@ def static_need_kN(name: str) -> float:
     m = p["harvester_mass_kg"] + p["log_density_kg_m3"] * math.pi / 4 * p[
         "log_diameter_m"] ** 2 * p["log_length_m"]
     mu = p["wheel_friction"]
-    drop = p["winch_y_m"] + p["cg_height_m"] - p["anchor_attachment_height_m"]
+    drop = p["winch_y_m"] + p["cg_height_m"] - p["anchor_attachment_height_m"] * math.cos(a)
     sb = drop / p["rope_length_m"]
     return m * G * (math.sin(a) - mu * math.cos(a)) / (math.sqrt(1 - sb**2) + mu * sb) / 1e3
 
@@ -49,6 +51,16 @@ def fig4_section(img: Path) -> list[str]:
     moment = run_sweep([parse_axis("slope_percent", "27:100:73")], load_parameters("paper-fit"),
                        plan, out_dir=None, workers=1, plots=False).table
     m27, m100 = moment["boom_lifting_moment_max_kNm"]
+    r50 = simulate(load_parameters("paper-fit").replace(slope_percent=50.0), plan)
+    x50 = r50.displacement("body_x") * 1e3
+    lifts = [r50.time[np.argmax(w <= 0)] for w in
+             (r50.output(f"wheel{k}_load_N") for k in range(1, 7)) if (w <= 0).any()]
+    k50 = {"peak": r50.output("rope_tension_N").max() / 1e3,
+           "t0": r50.output("rope_tension_N")[0] / 1e3,
+           "t_peak": r50.time[np.argmax(r50.output("rope_tension_N"))],
+           "slide_40": x50[np.searchsorted(r50.time, 4.0)],
+           "slide_46": x50[np.searchsorted(r50.time, 4.6)],
+           "lift": min(lifts) if lifts else math.nan}
     fig, axs = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True, sharey=True)
     for ax, name in zip(axs, SETS, strict=True):
         t = tables[name]
@@ -91,13 +103,21 @@ def fig4_section(img: Path) -> list[str]:
         f"{knees['paper-fit']:.1f} % (`paper-fit`, whose friction is fitted to the paper's "
         "knee and its 65 kN mean at 100 %).",
         "",
-        "**Why the curves differ.** Below the knee both agree in kind: the tension stays near "
-        "the pre-tension. Above it our machine is at its friction limit and slides a few "
-        "centimetres during the operation (more when the far wheels lift off with the crane "
-        "at the side), so the rope takes the dynamic surplus as well: our maxima and ranges "
-        "are higher than the paper's, and our mean exceeds the static need, which the "
-        "paper's mean follows. The paper's model must hold the machine more firmly "
-        "(section 2).",
+        "**Why the curves differ.** Below the knee the paper's tension stays near the "
+        f"pre-tension; ours does not: at 50 % (`paper-fit`) it peaks at {k50['peak']:.1f} kN, "
+        f"{k50['peak'] / 10:.1f} x S_r0, at {k50['t_peak']:.2f} s (starting from "
+        f"{k50['t0']:.1f} kN). The machine has moved {k50['slide_40']:.1f} mm by 4.0 s, when "
+        f"the crane slews the log out at full reach: by 4.6 s it has slid "
+        f"{k50['slide_46'] - k50['slide_40']:.0f} mm further, and the far side's first wheel "
+        f"lifts at {k50['lift']:.2f} s. Friction bounds each wheel's whole tangential force, "
+        "so the slewing load's lateral (z) share and its downhill push use up the friction "
+        "circles of the loaded wheels while the far side unloads; the machine slips until "
+        "the rope takes the surplus. Above the knee the machine is at its friction limit "
+        "from the start and the same mechanism adds to the static need, so our maxima and "
+        "ranges are higher than the paper's and our mean exceeds the static need, which the "
+        "paper's mean follows. Every run of this sweep ends in a tip-over towards the "
+        "stacking side shortly after the slew (section 6); the figures cover each run up "
+        "to it. The paper's model must hold the machine more firmly (section 2).",
         "",
         f"**Boom lifting moment** (head + log about the boom pivot, the maximum over the "
         f"operation): {m27:.1f} kN m at 27 % and {m100:.1f} kN m at 100 % slope, "
@@ -110,10 +130,117 @@ def fig4_section(img: Path) -> list[str]:
     return out
 
 
+SENSITIVITY = (  # (parameter, values): the reconstructed values the side stability rests on
+    ("cg_height_m", (0.9, 1.1, 1.3, 1.5, 1.7)),
+    ("crane_base_y_m", (0.6, 0.9, 1.2, 1.5, 1.8)),
+    ("manipulator_mass_kg", (1500.0, 1800.0, 2100.0, 2400.0, 2700.0)),
+    ("crane_stiffness_N_m", (0.75e6, 1.5e6, 3.0e6, 6.0e6, 12e6)),
+    ("crane_damping_N_s_m", (0.5e4, 1e4, 2e4, 4e4, 8e4)),
+    ("suspension_stiffness_N_m", (1e6, 2e6, 4e6, 8e6, 16e6)),
+)
+
+
+def end_pose_stability(name_or_params, plan) -> float:
+    """Static side-stability use in the plan's end pose: M_overturning / M_restoring
+    = 1 - stability_margin of the machine at rest there."""
+    from model.statics import initial_state
+
+    model, _ = compiled_integrator()
+    params = (load_parameters(name_or_params) if isinstance(name_or_params, str)
+              else name_or_params)
+    u = parked_inputs(plan).copy()
+    for i, link in enumerate(("column", "boom", "handle", "telescope")):
+        u[i] = plan.links[link].end
+    init = initial_state(model, params, u)
+    y = dict(zip(model.output_names, model.outputs(init.x0, u, init.p).full().ravel(),
+                 strict=True))
+    return 1.0 - y["stability_margin"]
+
+
+def stability_section(runs: dict, img: Path) -> list[str]:
+    """Tip-over: what the baseline does, the end pose's static use, and what drives it."""
+    import matplotlib.pyplot as plt
+
+    plan = load_plan("paper")
+    base = load_parameters("paper-fit")
+    rows, static = [], {n: end_pose_stability(n, plan) for n in SETS}
+    fig, axs = plt.subplots(2, 3, figsize=(13, 7), constrained_layout=True)
+    for ax, (key, values) in zip(axs.ravel(), SENSITIVITY, strict=True):
+        use, t_tip = [], []
+        for v in values:
+            params = base.replace(**{key: v})
+            use.append(end_pose_stability(params, plan))
+            res = simulate(params, "paper")
+            t_tip.append(res.tipped.time_s if res.tipped else math.nan)
+            rows.append((key, v, use[-1], res.summary()["stability_margin_min"], t_tip[-1]))
+        ax.plot(values, use, "o-", label="static use in the end pose")
+        ax.axhline(1.0, color="C3", ls="--", lw=0.8)
+        for v, t, u_ in zip(values, t_tip, use, strict=True):
+            if math.isfinite(t):
+                ax.annotate(f"tips {t:.1f} s", (v, u_), fontsize=7, color="C3",
+                            textcoords="offset points", xytext=(2, 4))
+        ax.axvline(base[key], color="0.5", ls=":")
+        ax.set_xlabel(key)
+        ax.set_ylabel("M_overturning / M_restoring at rest")
+        ax.set_ylim(0, 1.1)
+        ax.grid(alpha=0.3)
+    fig.suptitle("paper-fit, Tab. 2 plan, 30 deg: side stability against the reconstructed "
+                 "values (red: the dynamic run tips over)")
+    fig.savefig(img / "stability_sensitivity.png", dpi=100)
+    plt.close(fig)
+    out = [
+        "## 6. Side stability and tip-over (MODEL.md §10)",
+        "",
+        "With exact rotations and one-sided contacts the machine can tip; the run stops when "
+        "its c.g. has passed one side's tipping line with the other side in the air.",
+        "",
+        "| parameter set | tips over | far-side wheels in the air from | smallest stability "
+        "margin | static use in the end pose (M_over / M_restoring) |",
+        "|---|---|---|---|---|",
+    ]
+    for name, res in runs.items():
+        s = res.summary()
+        loads = [res.output(f"wheel{k}_load_N") for k in range(1, 7)]
+        lifted = [res.time[np.argmax(w <= 0)] for w in loads if (w <= 0).any()]
+        first = f"{min(lifted):.2f} s" if lifted else "never"
+        tip = res.tipped.describe() if res.tipped else "no"
+        out.append(f"| `{name}` | {tip} | {first} | {s['stability_margin_min']:.2f} | "
+                   f"{static[name]:.2f} |")
+    out += [
+        "",
+        "At rest in the task's end pose (crane slewed 90 deg at full reach, log held) the "
+        "machine uses the share of its restoring moment in the last column; the dynamics "
+        "add the crane's braking at full reach, the log's swing and the body's roll on its "
+        "soft suspension and tyres, which moves the c.g. outwards. The finding is not tuned "
+        "away: the values below are reconstructions (parameters.md gives each source), and "
+        "the figure shows which of them decide it.",
+        "",
+        "![stability sensitivity](img/stability_sensitivity.png)",
+        "",
+        "| parameter | value | static use in the end pose | smallest stability margin "
+        "(run) | tips over at |",
+        "|---|---|---|---|---|",
+    ]
+    for key, v, u_, m, t in rows:
+        out.append(f"| {key} | {v:g} | {u_:.2f} | {m:.2f} | "
+                   f"{f'{t:.2f} s' if math.isfinite(t) else 'no'} |")
+    out.append("")
+    return out
+
+
 def main() -> None:
     runs = {name: simulate(name) for name in SETS}
     fine = simulate("paper-fit", dt=5e-5)
     summaries = {n: r.summary() for n, r in runs.items()}
+    lift_off, roll_max, lean_max, swing = {}, {}, {}, {}
+    for n, r in runs.items():
+        times = [r.time[np.argmax(w <= 0)] for w in
+                 (r.output(f"wheel{k}_load_N") for k in range(1, 7)) if (w <= 0).any()]
+        lift_off[n] = (min(times), max(times)) if times else (math.nan, math.nan)
+        roll_max[n] = math.degrees(np.abs(r.displacement("body_roll")).max())
+        lean_max[n] = math.degrees(np.abs(r.output("anchor_lean_rad")).max())
+        sw = np.degrees(r.displacement("head_swing"))
+        swing[n] = (float(sw.min()), float(sw.max()))
     img = DOCS / "img"
     img.mkdir(exist_ok=True)
     for name, res in runs.items():
@@ -180,20 +307,32 @@ def main() -> None:
         "* **Rise during the operation.** In both sets the friction is at its limit at 30 deg "
         "(the slope is above the knee), so every downhill push of the moving crane lets the "
         "machine slip a little until the rope takes the extra load: the rope tension ratchets "
-        "up while the harvester slides tens of millimetres. When the crane slews the log to "
-        "the side at full reach (t > 4 s) the wheels on the far side lift off (the crane's "
-        "moment, ~16 kN at ~8 m, is close to the machine's side stability on a 2.6 m track); "
-        "their friction is lost and the machine slides further. The paper reports a nearly "
-        "motionless machine (c.g. x within 1 mm); its model must have held the wheels "
-        "(stiffer contact, more friction or no lift-off). Our peak tension is therefore "
-        "higher than Tab. 3's 19.5 kN.",
-        "* **Head, manipulator and tree displacements.** Ours are tens to hundreds of "
-        "millimetres: the body rolls by a few degrees with the crane at the side, which moves "
+        f"up while the harvester slides ({fs['harvester_slide_mm']:.0f} mm for `paper-fit`). "
+        f"When the crane slews the log to the side at full reach the far (-z) side's wheels "
+        f"lift off, the first at {lift_off['paper-fit'][0]:.2f} s, the last at "
+        f"{lift_off['paper-fit'][1]:.2f} s (`paper-fit`); their friction is lost and the "
+        "machine slides further, and then it tips over (section 6), so the table covers "
+        "the run up to the tip-over, where the body's roll and the c.g.'s rise dominate "
+        "the displacement rows. The paper reports a nearly motionless machine (c.g. x "
+        "within 1 mm); its model must have held the wheels (stiffer contact, more friction "
+        "or no lift-off, and first-order rotations cannot tip). Our peak tension is "
+        "therefore higher than Tab. 3's 19.5 kN.",
+        "* **Head and manipulator displacements.** Ours are tens to hundreds of millimetres: "
+        f"the body rolls by up to {roll_max['paper-fit']:.1f} deg before it tips, which moves "
         "the crane tip sideways by roll x tip height; the paper's millimetre ranges imply a "
         "much stiffer machine (its kHz frequencies, section 3).",
-        "* **Turning about z.** Tab. 3 gives -14.8 to 3.7 degrees, which cannot be a rigid "
-        "harvester's pitch on its tyres; ours stays within "
-        f"{max(abs(r['max']) for r in fs['tab3'] if 'around z' in r['quantity']):.1f} degrees.",
+        "* **Anchor tree.** Our tree is a vertical stem leaning on its root plate: its c.g. "
+        "moves with the tension, c.g. displacement = h_cg x M / k_plate (largest lean "
+        f"{lean_max['paper-fit']:.2f} deg at the peak tension for `paper-fit`), not with the "
+        "body's roll.",
+        "* **Turning about z.** Tab. 3 gives -14.8 to 3.7 deg, which cannot be a rigid "
+        "harvester's pitch on its tyres (ours: "
+        f"{max(abs(r['max']) for r in fs['tab3'] if 'around z' in r['quantity']):.1f} deg at "
+        "most). It is most plausibly the head + log swing q13; ours swings "
+        f"{swing['paper-fit'][0]:.1f} to {swing['paper-fit'][1]:.1f} deg (`paper-fit`) and "
+        f"{swing['paper'][0]:.1f} to {swing['paper'][1]:.1f} deg (`paper`): the minimum "
+        "matches, the maximum is larger (our return swing after the slew's braking is not "
+        "damped as strongly as the paper's).",
         "",
         "## 3. Frequencies",
         "",
@@ -215,9 +354,10 @@ def main() -> None:
         lines.append(f"| {coord} | {m.frequency_hz:.2f} | {m.damping_ratio:.2f} | {f_paper} |")
     lines += [
         "",
-        f"The fastest mode (axle guidance, ~{max(m.frequency_hz for m in modal.modes):.0f} Hz) "
-        f"and the slip relaxation set RK4's stability bound at "
-        f"{modal.rk4_step_bound() * 1e3:.2f} ms.",
+        f"RK4's stability bound is {modal.rk4_step_bound() * 1e3:.2f} ms, set by the slip "
+        f"relaxation of a sliding contact (c / (eta + beta)); the fastest mode (axle "
+        f"guidance, ~{max(m.frequency_hz for m in modal.modes):.0f} Hz) alone would allow "
+        f"{rk4_step_bound(modal.eigenvalues) * 1e3:.2f} ms.",
         "",
         "## 4. Our results do not depend on the step",
         "",
@@ -228,6 +368,7 @@ def main() -> None:
         "",
     ]
     lines += fig4_section(img)
+    lines += stability_section(runs, img)
     (DOCS / "validation.md").write_text("\n".join(lines))
     print(f"wrote {DOCS / 'validation.md'}")
 
