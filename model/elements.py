@@ -117,6 +117,8 @@ class Collected:
     V: ca.SX
     D: ca.SX
     Q: ca.SX
+    V_in_Q: ca.SX  # potential whose generalised force is already in Q (springs)
+    points: tuple[tuple[ca.SX, ca.SX], ...]  # (mass, position) of each point mass
 
 
 def rate(expr: ca.SX, q: ca.SX, qd: ca.SX, theta: ca.SX, thetad: ca.SX) -> ca.SX:
@@ -135,15 +137,19 @@ def one_sided_force(e: OneSidedSpring, q: ca.SX, qd: ca.SX, theta: ca.SX,
 
 def collect(elements: list, q: ca.SX, qd: ca.SX, theta: ca.SX, thetad: ca.SX,
             g_vec: ca.SX) -> Collected:
-    """Kinetic and potential energy, dissipation and forces of ``elements``."""
+    """Kinetic and potential energy, dissipation and forces of ``elements``.
+
+    The point masses are returned as ``points`` (their kinetic energy is formed by
+    projection in ``lagrange.assemble``); ``T`` holds the rotors'."""
     T = ca.SX(0)
     V = ca.SX(0)
     D = ca.SX(0)
+    V_in_Q = ca.SX(0)
     Q = ca.SX.zeros(q.numel())
+    points: list[tuple[ca.SX, ca.SX]] = []
     for e in elements:
         if isinstance(e, MassPoint):
-            v = rate(e.position, q, qd, theta, thetad)
-            T += 0.5 * e.mass * ca.dot(v, v)
+            points.append((e.mass, e.position))  # T by projection: lagrange.assemble
             if e.weighed:
                 V -= e.mass * ca.dot(g_vec, e.position)
         elif isinstance(e, Rotor):
@@ -151,15 +157,17 @@ def collect(elements: list, q: ca.SX, qd: ca.SX, theta: ca.SX, thetad: ca.SX,
         elif isinstance(e, Damper):
             D += 0.5 * e.damping * e.rate**2
         elif isinstance(e, Spring):
-            V += 0.5 * e.stiffness * e.deformation**2
-            D += 0.5 * e.damping * rate(e.deformation, q, qd, theta, thetad) ** 2
+            # -dV/dq - dD/dq' of one spring from its one gradient (AD of V and of D
+            # separately would form it twice): the element's force along it.
+            grad = ca.gradient(e.deformation, q)
+            d_rate = ca.dot(grad, qd) + ca.jtimes(e.deformation, theta, thetad)
+            Q -= (e.stiffness * e.deformation + e.damping * d_rate) * grad
+            V_in_Q += 0.5 * e.stiffness * e.deformation**2
         elif isinstance(e, OneSidedSpring):
-            elastic = e.stiffness * ramp(e.deformation, e.width)
-            V += e.stiffness * ramp_integral(e.deformation, e.width)
-            extra = one_sided_force(e, q, qd, theta, thetad) - elastic
-            Q -= extra * ca.gradient(e.deformation, q)
+            V_in_Q += e.stiffness * ramp_integral(e.deformation, e.width)
+            Q -= one_sided_force(e, q, qd, theta, thetad) * ca.gradient(e.deformation, q)
         elif isinstance(e, GeneralizedForce):
             Q += e.force
         else:
             raise TypeError(f"unknown element {e!r}")
-    return Collected(T=T, V=V, D=D, Q=Q)
+    return Collected(T=T, V=V, D=D, Q=Q, V_in_Q=V_in_Q, points=tuple(points))

@@ -61,8 +61,9 @@ LINK_MASS_FRACTIONS = (0.2, 0.4, 0.3, 0.1)
 # Radius of gyration of the head about its c.g. for the swing inertia (estimate) [m].
 HEAD_GYRATION_RADIUS = 0.3
 # Prescribed inputs of the dynamics: head pivot (3) and manipulator c.g. (3) in the body
-# frame, and the crane's last link angular velocity in body axes (3).
-NPOINTS = 9
+# frame, the crane's last link angular velocity in body axes (3), and the links' slewing
+# inertia beyond that of the c.g. point mass (1).
+NPOINTS = 10
 # Gauss-Legendre points (s, weight) on [0, 1]: exact for polynomials up to degree 5.
 ROPE_GAUSS_POINTS = ((0.5 - 0.5 * 0.6**0.5, 5 / 18), (0.5, 8 / 18),
                      (0.5 + 0.5 * 0.6**0.5, 5 / 18))
@@ -108,8 +109,15 @@ class HarvesterModel:
     mass_point_names: tuple[str, ...]
 
 
-def crane_points(theta: ca.SX, par: Callable[[str], ca.SX]) -> tuple[ca.SX, ca.SX, ca.SX]:
-    """Body-frame positions of the head pivot, the manipulator c.g. and the boom pivot."""
+def crane_points(theta: ca.SX, par: Callable[[str], ca.SX]
+                 ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """Body-frame positions of the head pivot, the manipulator c.g. and the boom pivot,
+    and the slewing inertia [kg m^2] the links have beyond their c.g.'s point mass.
+
+    Each link is a uniform rod (mass fractions ``LINK_MASS_FRACTIONS``); a rod from A to
+    B has ``m (|a|^2 + a.b + |b|^2) / 3`` about the column axis (a, b: the ends' offsets
+    from the axis, normal to it), and the point mass at the c.g. ``M |c|^2`` of it
+    (parallel axes): the difference is the links' own spread."""
     geom = CraneGeometry(
         base_x=par("crane_base_x_m"), base_y=par("crane_base_y_m"), base_z=0.0,
         l1=par("link_1_length_m"), l2=par("link_2_length_m"),
@@ -124,14 +132,21 @@ def crane_points(theta: ca.SX, par: Callable[[str], ca.SX]) -> tuple[ca.SX, ca.S
     d_boom = ca.cos(q2) * radial + ca.sin(q2) * up
     d_handle = ca.cos(q2 + q3) * radial + ca.sin(q2 + q3) * up
     elbow = pivot + geom.l2 * d_boom
-    centroids = (
-        base + 0.5 * geom.l1 * up,
-        pivot + 0.5 * geom.l2 * d_boom,
-        elbow + 0.5 * geom.l3 * d_handle,
-        elbow + (geom.l3 + 0.5 * (geom.l4 + q4)) * d_handle,
-    )
-    cg = sum((w * c for w, c in zip(LINK_MASS_FRACTIONS, centroids, strict=True)), ca.SX.zeros(3))
-    return tip, cg, pivot
+    wrist = elbow + geom.l3 * d_handle
+    rods = ((base, pivot), (pivot, elbow), (elbow, wrist),
+            (wrist, wrist + (geom.l4 + q4) * d_handle))
+    cg = sum((w * 0.5 * (a + b) for w, (a, b) in zip(LINK_MASS_FRACTIONS, rods, strict=True)),
+             ca.SX.zeros(3))
+
+    def off_axis(r: ca.SX) -> ca.SX:
+        return ca.vertcat(r[0] - base[0], r[2] - base[2])
+
+    m_crane = par("manipulator_mass_kg")
+    rods_j = sum((w * (ca.sumsqr(off_axis(a)) + ca.dot(off_axis(a), off_axis(b))
+                       + ca.sumsqr(off_axis(b))) / 3
+                  for w, (a, b) in zip(LINK_MASS_FRACTIONS, rods, strict=True)), ca.SX(0))
+    j_extra = m_crane * (rods_j - ca.sumsqr(off_axis(cg)))
+    return tip, cg, pivot, j_extra
 
 
 def _rx(a: ca.SX) -> ca.SX:
@@ -299,7 +314,12 @@ def build_model() -> HarvesterModel:
     tip_b, cg_b = theta[0:3], theta[3:6]
     r_m = cg_b + q3("manipulator_x")
     d_m = r_m - body_point(cg_b)
-    elements.append(MassPoint("manipulator", par("manipulator_mass_kg"), r_m))
+    elements += [
+        MassPoint("manipulator", par("manipulator_mass_kg"), r_m),
+        # The links' slewing inertia beyond the c.g.'s point mass, turning with the body
+        # and the column (the crane's elasticity is the point mass's alone).
+        Rotor("crane slewing inertia", theta[9], omega_b[1] + theta[7]),
+    ]
     for i, axis in enumerate("xyz"):
         elements.append(Spring(f"crane {axis}", d_m[i], par("crane_stiffness_N_m"),
                                par("crane_damping_N_s_m")))
@@ -395,23 +415,29 @@ def build_model() -> HarvesterModel:
     col = collect(elements, q, qd, theta, thetad, g_vec)
     system = MechanicalSystem(
         q=q, qd=qd, theta=theta, thetad=thetad, thetadd=thetadd, z=z, p=p,
-        T=col.T, V=col.V, D=col.D, Q=col.Q, zdot=ca.vertcat(*zdot),
+        T=col.T, V=col.V, D=col.D, Q=col.Q, zdot=ca.vertcat(*zdot), V_in_Q=col.V_in_Q,
+        points=col.points,
     )
     dynamics = assemble(system)
     x, u = system.state, system.inputs
 
     # --- the crane kinematics: links -> nominal points, exact rates by AD
     lq, lqd, lqdd = links[0:4], links[4:8], links[8:12]
-    tip_l, cg_l, pivot_l = crane_points(lq, par)
+    tip_l, cg_l, pivot_l, j_slew_l = crane_points(lq, par)
     pts = ca.vertcat(tip_l, cg_l)
     pts_d = ca.jtimes(pts, lq, lqd)
     pts_dd = ca.jtimes(pts_d, lq, lqd) + ca.jtimes(pts_d, lqd, lqdd)
+    j_d = ca.jtimes(j_slew_l, lq, lqd)
     # The last link's angular velocity in body axes: slew about y, boom + handle about
     # the horizontal hinge (-sin q1, 0, cos q1). Only its value is used (a rate).
     link_rate = (lqd[0] * ca.vertcat(0, 1, 0)
                  + (lqd[1] + lqd[2]) * ca.vertcat(-ca.sin(lq[0]), 0, ca.cos(lq[0])))
+    # The link rate enters T (the slewing rotor below) as a value, so its "rate" is the
+    # link's angular acceleration; nothing depends on its second derivative.
+    link_acc = ca.jtimes(link_rate, lq, lqd) + ca.jtimes(link_rate, lqd, lqdd)
     zeros3 = ca.SX.zeros(3)
-    u_points = ca.vertcat(pts, link_rate, pts_d, zeros3, pts_dd, zeros3)
+    u_points = ca.vertcat(pts, link_rate, j_slew_l, pts_d, link_acc, j_d, pts_dd, zeros3,
+                          ca.jtimes(j_d, lq, lqd) + ca.jtimes(j_d, lqd, lqdd))
     prescribed = ca.Function("prescribed", [links, p], [u_points], ["links", "p"], ["u"],
                              {"cse": True})
 
@@ -475,7 +501,8 @@ def build_model() -> HarvesterModel:
                                ca.vertcat(*limits), ca.horzcat(*patches))],
         ["x", "u", "p"], ["f", "tension", "normal", "tangential", "limit", "patch"],
     )
-    energy = ca.Function("energy", [x, links, p], [on_links(system.T), on_links(system.V)],
+    energy = ca.Function("energy", [x, links, p],
+                         [on_links(system.kinetic_energy), on_links(system.V + system.V_in_Q)],
                          ["x", "u", "p"], ["T", "V"])
     points = [e for e in elements if isinstance(e, MassPoint)]
     mass_points = ca.Function(

@@ -14,6 +14,13 @@ i.e. ``M(q, theta) q'' = f`` with ``M = d^2 T / dq'^2`` and
     f = Q - dV/dq - dD/dq' + dT/dq - (d(dT/dq')/dq) q'
         - (d(dT/dq')/dtheta) theta' - (d(dT/dq')/dtheta') theta''.
 
+Point masses may be given as ``points`` (mass, position) instead of in ``T``: their terms
+are formed by projection, ``M += m J^T J`` and ``f -= m J^T a_c`` (``J = dr/dq``,
+``a_c = r'' - J q''``), which is Lagrange's equations for them exactly, without
+differentiating their energy twice; springs may put their forces in ``Q`` from their one
+gradient and their potential in ``V_in_Q`` (energy only). The harvester's right-hand
+side shrank from 6,236 to 4,619 instructions this way (``benchmarks/simulate.py``).
+
 Nothing about the structure of ``M`` is assumed. Its pattern splits the coordinates into
 blocks that no mass couples; a block whose entries depend only on the parameters is
 inverted numerically once per run and passed in (a wheel, the manipulator), a block that
@@ -23,7 +30,7 @@ right-hand side.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -46,9 +53,19 @@ class MechanicalSystem:
     T, V, D : casadi.SX
         Kinetic energy, potential energy and Rayleigh dissipation function (scalars).
     Q : casadi.SX
-        Non-potential generalised forces, ``(n, 1)``.
+        Non-potential generalised forces, ``(n, 1)``, and the forces of any potential
+        that is given as ``V_in_Q``.
     zdot : casadi.SX
         Rates of the internal states, ``(k, 1)``.
+    V_in_Q : casadi.SX
+        Potential energy whose generalised force ``-dV/dq`` the system already put in
+        ``Q`` (a spring's force from its one gradient is cheaper than AD of its energy):
+        counted in the energy, not differentiated again.
+    points : tuple of (mass, position)
+        Point masses whose kinetic energy ``m |r'|^2 / 2`` (not in ``T``) the assembler
+        forms by projection: with ``J = dr/dq`` and the velocity-product acceleration
+        ``a_c = r'' - J q''``, Lagrange's terms of the point are ``m J^T J q'' + m J^T a_c``
+        exactly, without differentiating its energy twice.
     """
 
     q: ca.SX
@@ -63,6 +80,22 @@ class MechanicalSystem:
     D: ca.SX
     Q: ca.SX
     zdot: ca.SX
+    V_in_Q: ca.SX = field(default_factory=lambda: ca.SX(0))
+    points: tuple[tuple[ca.SX, ca.SX], ...] = ()
+
+    def velocity(self, position: ca.SX) -> ca.SX:
+        """Total time derivative of a position ``r(q, theta)``."""
+        v = ca.jtimes(position, self.q, self.qd)
+        return v + ca.jtimes(position, self.theta, self.thetad) if self.theta.numel() else v
+
+    @property
+    def kinetic_energy(self) -> ca.SX:
+        """``T`` plus the points' kinetic energy."""
+        out = self.T
+        for m, r in self.points:
+            v = self.velocity(r)
+            out += 0.5 * m * ca.dot(v, v)
+        return out
 
     @property
     def n(self) -> int:
@@ -140,6 +173,14 @@ def assemble(system: MechanicalSystem) -> Dynamics:
     )
     if s.theta.numel():
         f -= ca.jtimes(dT_dqd, s.theta, s.thetad) + ca.jtimes(dT_dqd, s.thetad, s.thetadd)
+    for m, r in s.points:
+        jac = ca.jacobian(r, s.q)
+        v = s.velocity(r)
+        a_c = ca.jtimes(v, s.q, s.qd)
+        if s.theta.numel():
+            a_c += ca.jtimes(v, s.theta, s.thetad) + ca.jtimes(v, s.thetad, s.thetadd)
+        M += m * ca.mtimes(jac.T, jac)
+        f -= m * ca.mtimes(jac.T, a_c)
     state_syms = ca.vertcat(s.q, s.qd, *([s.theta, s.thetad] if s.theta.numel() else []))
     # Per block of coupled coordinates: V, the fewest coordinates whose rows and columns
     # hold every configuration-dependent entry (a rotating body's angles, a pendulum's
@@ -172,7 +213,8 @@ def assemble(system: MechanicalSystem) -> Dynamics:
         # Common-subexpression elimination roughly halves the instructions of this model.
         rhs=ca.Function("rhs", [x, u, k], [xdot], ["x", "u", "k"], ["xdot"], {"cse": True}),
         generalized_force=ca.Function("gforce", [x, u, s.p], [f], ["x", "u", "p"], ["f"]),
-        energy=ca.Function("energy", [x, u, s.p], [s.T, s.V], ["x", "u", "p"], ["T", "V"]),
+        energy=ca.Function("energy", [x, u, s.p], [s.kinetic_energy, s.V + s.V_in_Q],
+                           ["x", "u", "p"], ["T", "V"]),
         inverse_sparsity=inverse_sparsity,
     )
 

@@ -56,6 +56,40 @@ def test_double_pendulum_matches_textbook_equations():
         assert xdot[2:] == pytest.approx(double_pendulum_textbook(x, p), rel=1e-10, abs=1e-10)
 
 
+def test_point_masses_by_projection_match_the_textbook_and_their_energy():
+    """The same pendulum declared as point masses (``points``: M = sum m J^T J, forces
+    -m J^T a_c) instead of by its kinetic energy, with a prescribed pivot motion
+    theta(t) to exercise the rheonomic terms: equal to the AD of T, and T itself."""
+    q, qd = ca.SX.sym("q", 2), ca.SX.sym("qd", 2)
+    th, thd, thdd = (ca.SX.sym(n) for n in ("th", "thd", "thdd"))
+    p = ca.SX.sym("p", 5)
+    m1, m2, l1, l2, g = (p[i] for i in range(5))
+    pivot = ca.vertcat(th, 0.5 * th**2)
+    r1 = pivot + ca.vertcat(l1 * ca.sin(q[0]), -l1 * ca.cos(q[0]))
+    r2 = r1 + ca.vertcat(l2 * ca.sin(q[1]), -l2 * ca.cos(q[1]))
+    V = g * (m1 * r1[1] + m2 * r2[1])
+
+    def vel(r):
+        return ca.jtimes(r, q, qd) + ca.jtimes(r, th, thd)
+
+    T = 0.5 * m1 * ca.dot(vel(r1), vel(r1)) + 0.5 * m2 * ca.dot(vel(r2), vel(r2))
+    kw = {"theta": th, "thetad": thd, "thetadd": thdd}
+    by_energy = assemble(system(q, qd, p, T, V, **kw))
+    proj = MechanicalSystem(q=q, qd=qd, theta=th, thetad=thd, thetadd=thdd, z=EMPTY, p=p,
+                            T=ca.SX(0), V=V, D=ca.SX(0), Q=ca.SX.zeros(2), zdot=EMPTY,
+                            points=((m1, r1), (m2, r2)))
+    by_points = assemble(proj)
+    pv = np.array([1.3, 0.7, 1.1, 0.8, 9.81])
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        x, u = rng.uniform(-2, 2, 4), rng.uniform(-1, 1, 3)
+        a = np.asarray(by_energy.rhs(x, u, by_energy.constants(pv))).ravel()
+        b = np.asarray(by_points.rhs(x, u, by_points.constants(pv))).ravel()
+        assert b == pytest.approx(a, rel=1e-10, abs=1e-10)
+        assert float(by_points.energy(x, u, pv)[0]) == pytest.approx(
+            float(by_energy.energy(x, u, pv)[0]), rel=1e-12)
+
+
 def test_two_masses_and_springs_frequencies():
     # Wall -k1- m1 -k2- m2: the eigenfrequencies of M^-1 K.
     q, qd = ca.SX.sym("q", 2), ca.SX.sym("qd", 2)

@@ -209,7 +209,8 @@ def test_single_preloaded_element_frequency_is_analytic():
                 OneSidedSpring("s", -q, p[1], ca.SX(0), width=ca.SX(1e-4))]
     col = collect(elements, q, qd, e, e, ca.vertcat(0, -G, 0))
     sys = MechanicalSystem(q=q, qd=qd, theta=e, thetad=e, thetadd=e, z=e, p=p, T=col.T,
-                           V=col.V, D=col.D, Q=col.Q, zdot=e)
+                           V=col.V, D=col.D, Q=col.Q, zdot=e, V_in_Q=col.V_in_Q,
+                           points=col.points)
     dyn = assemble(sys)
     m, c = 3.0, 1.2e4
     q_eq = -(m * G / c)  # beyond the transition width: linear

@@ -223,3 +223,43 @@ def test_newtons_law_total_momentum_change_equals_the_external_impulse():
         swing = np.ptp(change[:, axis])
         assert swing > 0
         assert np.abs(change[:, axis] - impulse[:, axis]).max() < 2e-3 * swing, axis
+
+
+def test_slewing_crane_carries_the_inertia_of_its_links_not_of_a_point():
+    """Kinetic energy of the crane alone slewing at rate w (body at rest, head and log
+    made negligible): w^2/2 times the links' inertia about the column axis, summed by
+    quadrature along each rod (uniform rods of the reconstructed mass split) - about 1.6x
+    what a point mass at the crane's c.g. would carry."""
+    from model.harvester import LINK_MASS_FRACTIONS
+
+    model, _ = compiled_integrator()
+    p = load_parameters("paper-fit").replace(head_mass_kg=1e-6, log_density_kg_m3=1e-6)
+    pv = np.append(p.vector(), p["rope_length_m"])
+    w = 0.3
+    rng = np.random.default_rng(11)
+    for _ in range(4):
+        pose = np.array([rng.uniform(-2, 2), rng.uniform(0, 1.2), rng.uniform(-1, 1),
+                         rng.uniform(0, 2)])
+        links = np.concatenate([pose, [w, 0, 0, 0], np.zeros(4)])
+        T = float(model.energy(np.zeros(model.dynamics.system.state.numel()), links, pv)[0])
+        q1, q2, q3, q4 = pose
+        base = np.array([p["crane_base_x_m"], p["crane_base_y_m"], 0.0])
+        up, radial = np.array([0, 1.0, 0]), np.array([math.cos(q1), 0, math.sin(q1)])
+        pivot = base + p["link_1_length_m"] * up
+        d_boom = math.cos(q2) * radial + math.sin(q2) * up
+        d_hand = math.cos(q2 + q3) * radial + math.sin(q2 + q3) * up
+        elbow = pivot + p["link_2_length_m"] * d_boom
+        wrist = elbow + p["link_3_length_m"] * d_hand
+        tip = wrist + (p["link_4_length_m"] + q4) * d_hand
+        s = (np.arange(2000) + 0.5) / 2000
+        inertia, cg = 0.0, np.zeros(3)
+        for frac, (a, b) in zip(LINK_MASS_FRACTIONS, ((base, pivot), (pivot, elbow),
+                                                      (elbow, wrist), (wrist, tip)),
+                                strict=True):
+            pts = a[None, :] + s[:, None] * (b - a)[None, :]
+            r2 = (pts[:, 0] - base[0]) ** 2 + pts[:, 2] ** 2
+            inertia += frac * p["manipulator_mass_kg"] * r2.mean()
+            cg += frac * 0.5 * (a + b)
+        assert T == pytest.approx(0.5 * w**2 * inertia, rel=1e-5)
+        point = p["manipulator_mass_kg"] * ((cg[0] - base[0]) ** 2 + cg[2] ** 2)
+        assert inertia > 1.2 * point
