@@ -121,6 +121,14 @@ class Collected:
     points: tuple[tuple[ca.SX, ca.SX], ...]  # (mass, position) of each point mass
 
 
+def forward_jacobian(expr: ca.SX, q: ca.SX) -> ca.SX:
+    """``d expr / d q`` by forward mode, one seed per coordinate: the derivatives of shared
+    subexpressions (the body's rotation) come out identical for every element that uses
+    them, so common-subexpression elimination keeps one copy (reverse mode, a gradient
+    per element, cannot share them): ~180 fewer instructions per spring set."""
+    return ca.jtimes(expr, q, ca.SX.eye(q.numel()))
+
+
 def rate(expr: ca.SX, q: ca.SX, qd: ca.SX, theta: ca.SX, thetad: ca.SX) -> ca.SX:
     """Total time derivative of ``expr(q, theta)``."""
     return ca.jtimes(expr, q, qd) + ca.jtimes(expr, theta, thetad)
@@ -159,13 +167,14 @@ def collect(elements: list, q: ca.SX, qd: ca.SX, theta: ca.SX, thetad: ca.SX,
         elif isinstance(e, Spring):
             # -dV/dq - dD/dq' of one spring from its one gradient (AD of V and of D
             # separately would form it twice): the element's force along it.
-            grad = ca.gradient(e.deformation, q)
+            grad = forward_jacobian(e.deformation, q).T
             d_rate = ca.dot(grad, qd) + ca.jtimes(e.deformation, theta, thetad)
             Q -= (e.stiffness * e.deformation + e.damping * d_rate) * grad
             V_in_Q += 0.5 * e.stiffness * e.deformation**2
         elif isinstance(e, OneSidedSpring):
             V_in_Q += e.stiffness * ramp_integral(e.deformation, e.width)
-            Q -= one_sided_force(e, q, qd, theta, thetad) * ca.gradient(e.deformation, q)
+            Q -= one_sided_force(e, q, qd, theta, thetad) * forward_jacobian(
+                e.deformation, q).T
         elif isinstance(e, GeneralizedForce):
             Q += e.force
         else:

@@ -8,8 +8,10 @@ library serves every horizon, step size and parameter set.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from fractions import Fraction
 
 import casadi as ca
 import numpy as np
@@ -117,6 +119,21 @@ def stage_times(integ: Integrator, h: float, n_steps: int) -> np.ndarray:
             * h).ravel()
 
 
+def stage_inputs(integ: Integrator, inputs: Callable[[np.ndarray], np.ndarray], h: float,
+                 n_steps: int) -> np.ndarray:
+    """``inputs`` at every stage time (``stage_times``), each distinct time sampled once:
+    RK4's last stage is the next step's first, so a third of the samples repeat."""
+    grid = math.lcm(*(Fraction(c).limit_denominator(1000).denominator for c in integ.nodes))
+    offsets = [round(c * grid) for c in integ.nodes]
+    if any(abs(o - c * grid) > 1e-12 for o, c in zip(offsets, integ.nodes, strict=True)):
+        return inputs(stage_times(integ, h, n_steps))
+    n_blocks = -(-n_steps // integ.steps)
+    n = n_blocks * integ.steps
+    index = (np.arange(n)[:, None] * grid + np.asarray(offsets)[None, :]).ravel()
+    distinct = inputs(np.arange(n * grid + max(offsets) + 1) * (h / grid))
+    return distinct[index]
+
+
 def integrate(integ: Integrator, x0: np.ndarray, inputs: Callable[[np.ndarray], np.ndarray],
               k: np.ndarray, h: float, n_steps: int,
               progress: Callable[[int], None] | None = None,
@@ -150,7 +167,7 @@ def integrate(integ: Integrator, x0: np.ndarray, inputs: Callable[[np.ndarray], 
     buf.set_arg(3, memoryview(hin))
     # All stage-time inputs in one vectorised call (padded to whole blocks), laid out as
     # the block wants them: per step, its stages' input columns (column-major).
-    U_all = np.ascontiguousarray(inputs(stage_times(integ, h, n_steps)), dtype=float)
+    U_all = np.ascontiguousarray(stage_inputs(integ, inputs, h, n_steps), dtype=float)
     per_block = B * len(nodes)
     done = 0
     while done < n_steps:
@@ -198,7 +215,7 @@ def integrate_adjoint(integ: Integrator, X: np.ndarray, inputs: Callable[[np.nda
     aXp[:, : n + 1] = aX
     aYp = np.zeros((m, nb * B, integ.ny))
     aYp[:, :n] = aY
-    W = inputs(stage_times(integ, h, n))
+    W = stage_inputs(integ, inputs, h, n)
     per_block = B * len(integ.nodes)
     carry = np.zeros((m, integ.nx))
     gk = np.zeros((m, integ.nk))

@@ -84,3 +84,24 @@ def test_the_adjoint_sweep_matches_finite_differences(integrators):
         np.testing.assert_allclose(g_k[:, k.size + j], fd, rtol=1e-6)
     with pytest.raises(ValueError, match="seeds must be"):
         integrate_adjoint(driven, X, time_input, np.concatenate([k, D]), H, aX[:1], aY[:1])
+
+
+def test_stage_inputs_sample_each_distinct_stage_time_once():
+    """RK4's last stage is the next step's first: the inputs at every stage time are the
+    inputs at the distinct times, laid out as the block wants them."""
+    from model.integrate import stage_inputs, stage_times
+    from model.simulation import compiled_integrator, plan_inputs
+    from trajectories import load_plan
+
+    _, integ = compiled_integrator()
+    inputs = plan_inputs(load_plan("paper"))
+    calls = []
+
+    def counted(t):
+        calls.append(len(t))
+        return inputs(t)
+
+    h, n = 1e-4, 1234
+    fast = stage_inputs(integ, counted, h, n)
+    np.testing.assert_allclose(fast, inputs(stage_times(integ, h, n)), rtol=1e-12, atol=1e-12)
+    assert calls == [2 * 1500 + 3]  # padded to whole blocks of 500 steps
