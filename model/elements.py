@@ -103,10 +103,14 @@ class OneSidedSpring:
 
 @dataclass(frozen=True)
 class GeneralizedForce:
-    """A non-potential force given directly in generalised coordinates."""
+    """A force given directly in generalised coordinates.
+
+    ``potential`` is the energy of any elastic part already in ``force`` (counted in the
+    energy, not differentiated again; 0 for a purely non-potential force)."""
 
     name: str
     force: ca.SX  # (n, 1)
+    potential: ca.SX = 0.0
 
 
 @dataclass(frozen=True)
@@ -177,6 +181,7 @@ def collect(elements: list, q: ca.SX, qd: ca.SX, theta: ca.SX, thetad: ca.SX,
                 e.deformation, q).T
         elif isinstance(e, GeneralizedForce):
             Q += e.force
+            V_in_Q += e.potential
         else:
             raise TypeError(f"unknown element {e!r}")
     return Collected(T=T, V=V, D=D, Q=Q, V_in_Q=V_in_Q, points=tuple(points))

@@ -42,6 +42,7 @@ from .elements import (
     Rotor,
     Spring,
     collect,
+    forward_jacobian,
     one_sided_force,
     ramp,
     rate,
@@ -175,12 +176,51 @@ def body_rotation(roll: ca.SX, yaw: ca.SX, pitch: ca.SX) -> ca.SX:
     return _ry(yaw) @ _rz(pitch) @ _rx(roll)
 
 
-def body_angular_velocity(roll: ca.SX, yaw: ca.SX, pitch: ca.SX, rates: ca.SX) -> ca.SX:
-    """Angular velocity in body axes of ``body_rotation`` for the angle rates
-    ``(roll', yaw', pitch')``: ``w = Rx^T Rz^T e_y yaw' + Rx^T e_z pitch' + e_x roll'``."""
+def body_rate_matrix(roll: ca.SX, yaw: ca.SX, pitch: ca.SX) -> ca.SX:
+    """``W`` with the body-axes angular velocity ``w = W (roll', yaw', pitch')`` of
+    ``body_rotation``: ``w = e_x roll' + Rx^T Rz^T e_y yaw' + Rx^T e_z pitch'``."""
     ex, ey, ez = ca.DM([1, 0, 0]), ca.DM([0, 1, 0]), ca.DM([0, 0, 1])
     rx_t, rz_t = _rx(roll).T, _rz(pitch).T
-    return rx_t @ (rz_t @ ey) * rates[1] + rx_t @ ez * rates[2] + ex * rates[0]
+    del yaw  # the rates' map does not depend on the first turn
+    return ca.horzcat(ex, rx_t @ (rz_t @ ey), rx_t @ ez)
+
+
+def body_angular_velocity(roll: ca.SX, yaw: ca.SX, pitch: ca.SX, rates: ca.SX) -> ca.SX:
+    """Angular velocity in body axes of ``body_rotation`` for the angle rates
+    ``(roll', yaw', pitch')`` (``body_rate_matrix``)."""
+    return ca.mtimes(body_rate_matrix(roll, yaw, pitch), rates)
+
+
+@dataclass(frozen=True)
+class BodyAxesSpring:
+    """Generalised forces of springs along the body's axes between the body and a point.
+
+    The deformation is ``d = R^T (p - c) - b`` (the point ``p`` relative to its mount
+    ``b`` in body axes), the force ``F = K d + B d'`` along the body axes. With
+    ``d' = R^T (p' - c') - w x r`` (``r = R^T (p - c)``, ``w`` the body-axes angular
+    velocity ``W a'``) Lagrange's forces are ``-R F`` on the point, ``R F`` on the body's
+    c.g. and ``W^T (r x F)`` on its angles: written out instead of by AD of ``V`` and
+    ``D`` (which forms the rotation's derivatives per spring), ~70 fewer instructions
+    per mount; tested against AD in tests/test_model_rigid_body.py."""
+
+    on_point: ca.SX  # (3,) slope frame
+    on_body: ca.SX  # (3,) slope frame
+    on_angles: ca.SX  # (3,) generalised, (roll, yaw, pitch)
+    potential: ca.SX
+    deformation: ca.SX  # (3,) body axes
+
+
+def body_axes_spring(R: ca.SX, W: ca.SX, omega_b: ca.SX, c: ca.SX, c_rate: ca.SX,
+                     p: ca.SX, p_rate: ca.SX, b: ca.SX, stiffness: ca.SX,
+                     damping: ca.SX) -> BodyAxesSpring:
+    """The forces of ``BodyAxesSpring`` (``stiffness``, ``damping``: per body axis)."""
+    r = R.T @ (p - c)
+    d = r - b
+    d_rate = R.T @ (p_rate - c_rate) - ca.cross(omega_b, r)
+    f = stiffness * d + damping * d_rate
+    rf = R @ f
+    return BodyAxesSpring(on_point=-rf, on_body=rf, on_angles=W.T @ ca.cross(r, f),
+                          potential=0.5 * ca.sum1(stiffness * d**2), deformation=d)
 
 
 @cache
@@ -231,7 +271,9 @@ def build_model() -> HarvesterModel:
     c = q3("body_x")
     angles = (qv("body_roll"), qv("body_yaw"), qv("body_pitch"))
     R = body_rotation(*angles)
-    omega_b = body_angular_velocity(*angles, qd[INDEX["body_roll"] : INDEX["body_roll"] + 3])
+    W = body_rate_matrix(*angles)
+    i_c, i_a = INDEX["body_x"], INDEX["body_roll"]
+    omega_b = ca.mtimes(W, qd[i_a : i_a + 3])
 
     def body_point(b: ca.SX) -> ca.SX:
         return c + R @ b
@@ -255,6 +297,8 @@ def build_model() -> HarvesterModel:
     # Series Kelvin–Voigt pair as one element, exact at low frequency (compliances add).
     b_radial = k_radial**2 * (par("tyre_damping_y_N_s_m") / k_ty**2
                               + par("soil_damping_N_s_m") / k_gr**2)
+    c_guide, b_guide = par("axle_guidance_stiffness_N_m"), par("axle_guidance_damping_N_s_m")
+    c_susp, b_susp = par("suspension_stiffness_N_m"), par("suspension_damping_N_s_m")
     mu = par("wheel_friction")
     eta = par("tyre_stiffness_x_N_m") * par("friction_relaxation_time_s")
     k_t = ca.vertcat(par("tyre_stiffness_x_N_m"), par("tyre_stiffness_z_N_m"))
@@ -268,16 +312,19 @@ def build_model() -> HarvesterModel:
                              (1 if side == 0 else -1) * half_track)
         w = q3(f"wheel{k + 1}_x")
         pos = centre0 + w
-        # The wheel relative to its mount in body axes, R^T (pos - c) - b (R^T R = I).
-        rel = R.T @ (pos - c) - centre0
+        i_w = INDEX[f"wheel{k + 1}_x"]
+        # Suspension along the body's y, axle guidance along its x and z: the wheel
+        # relative to its mount in body axes, R^T (pos - c) - b (R^T R = I).
+        mount = body_axes_spring(R, W, omega_b, c, qd[i_c : i_c + 3], pos, qd[i_w : i_w + 3],
+                                 centre0, ca.vertcat(c_guide, c_susp, c_guide),
+                                 ca.vertcat(b_guide, b_susp, b_guide))
+        force = ca.SX.zeros(NQ)
+        force[i_w : i_w + 3] = mount.on_point
+        force[i_c : i_c + 3] = mount.on_body
+        force[i_a : i_a + 3] = mount.on_angles
         elements += [
             MassPoint(f"wheel {k + 1}", m_wheel, pos),
-            Spring(f"suspension {k + 1}", rel[1], par("suspension_stiffness_N_m"),
-                   par("suspension_damping_N_s_m")),
-            Spring(f"axle guidance {k + 1} x", rel[0], par("axle_guidance_stiffness_N_m"),
-                   par("axle_guidance_damping_N_s_m")),
-            Spring(f"axle guidance {k + 1} z", rel[2], par("axle_guidance_stiffness_N_m"),
-                   par("axle_guidance_damping_N_s_m")),
+            GeneralizedForce(f"axle mount {k + 1}", force, potential=mount.potential),
         ]
         contact = OneSidedSpring(f"tyre and soil {k + 1}", -w[1], k_radial, b_radial,
                                  width=ca.SX(1e-4))
@@ -287,22 +334,22 @@ def build_model() -> HarvesterModel:
         # its radius with the body. Friction bounds the whole tangential force, elastic and
         # viscous: a trial force with the patch stuck, any excess over mu N slips away.
         patch = ca.vertcat(w[0] + bottom[0], w[2] + bottom[2])
-        patch_rate = ca.jtimes(patch, q, qd)
+        j_patch = forward_jacobian(patch, q)
+        patch_rate = ca.mtimes(j_patch, qd)
         slip = z[2 * k : 2 * k + 2]
         trial = k_t * (patch - slip) + b_t * patch_rate
         f_norm = ca.sqrt(ca.sumsqr(trial) + 1e-6)
         excess = ramp(f_norm - mu * n_k, par("friction_smoothing_N"))
         slip_rate = excess * trial / f_norm / (eta + b_t)
         f_damp = b_t * (patch_rate - slip_rate)
-        gf = -ca.mtimes(ca.jacobian(patch, q).T, f_damp)
-        elements += [
-            # Elastic part: a potential with the contact patch (slip state) as its anchor.
-            Spring(f"tyre {k + 1} x", patch[0] - slip[0], k_t[0], ca.SX(0)),
-            Spring(f"tyre {k + 1} z", patch[1] - slip[1], k_t[1], ca.SX(0)),
-            GeneralizedForce(f"tyre damping {k + 1}", gf),
-        ]
+        f_ground = k_t * (patch - slip) + f_damp
+        elements.append(
+            # The tangential ground force at the patch; its elastic part is a potential
+            # with the slip state as its anchor.
+            GeneralizedForce(f"tyre {k + 1} tangential", -ca.mtimes(j_patch.T, f_ground),
+                             potential=0.5 * ca.sum1(k_t * (patch - slip) ** 2)))
         normal_loads.append(n_k)
-        tangential.append(k_t * (patch - slip) + f_damp)
+        tangential.append(f_ground)
         limits.append(mu * n_k)
         zdot.append(slip_rate)
         patches.append(patch)
@@ -320,9 +367,6 @@ def build_model() -> HarvesterModel:
         # and the column (the crane's elasticity is the point mass's alone).
         Rotor("crane slewing inertia", theta[9], omega_b[1] + theta[7]),
     ]
-    for i, axis in enumerate("xyz"):
-        elements.append(Spring(f"crane {axis}", d_m[i], par("crane_stiffness_N_m"),
-                               par("crane_damping_N_s_m")))
 
     # --- head + log: pivot on the crane tip path plus displacement, sprung to the elastic
     # crane tip; the c.g. hangs swing_arm below the pivot along gravity, swinging about z.
@@ -341,9 +385,33 @@ def build_model() -> HarvesterModel:
         Damper("head swing damper", qd[INDEX["head_swing"]] - tip_rate_z,
                par("head_damper_N_m_s_rad")),
     ]
-    for i, axis in enumerate("xyz"):
-        elements.append(Spring(f"head mount {axis}", d_h[i], par("head_mount_stiffness_N_m"),
-                               par("head_mount_damping_N_s_m")))
+    # The crane (manipulator c.g. to its rigid-crane point) and the head mount (pivot to
+    # the elastic crane tip), isotropic springs in the slope frame between free points and
+    # points on the turning body: forces written out like body_axes_spring's (a force f at
+    # the body point b acts on the angles as W^T (b x R^T f)); tested against AD.
+    i_m, i_h = INDEX["manipulator_x"], INDEX["head_x"]
+    c_rate = qd[i_c : i_c + 3]
+
+    def body_point_rate(b: ca.SX, b_rate: ca.SX) -> ca.SX:
+        return c_rate + R @ (ca.cross(omega_b, b) + b_rate)
+
+    def on_angles(b: ca.SX, f: ca.SX) -> ca.SX:
+        return W.T @ ca.cross(b, R.T @ f)
+
+    d_m_rate = thetad[3:6] + qd[i_m : i_m + 3] - body_point_rate(cg_b, thetad[3:6])
+    d_h_rate = (thetad[0:3] + qd[i_h : i_h + 3] - body_point_rate(tip_b, thetad[0:3])
+                - d_m_rate)
+    k_c, k_h = par("crane_stiffness_N_m"), par("head_mount_stiffness_N_m")
+    f_m = k_c * d_m + par("crane_damping_N_s_m") * d_m_rate
+    f_h = k_h * d_h + par("head_mount_damping_N_s_m") * d_h_rate
+    force = ca.SX.zeros(NQ)
+    force[i_m : i_m + 3] = f_h - f_m
+    force[i_h : i_h + 3] = -f_h
+    force[i_c : i_c + 3] = f_m
+    force[i_a : i_a + 3] = on_angles(cg_b, f_m - f_h) + on_angles(tip_b, f_h)
+    elements.append(GeneralizedForce(
+        "crane and head mount", force,
+        potential=0.5 * (k_c * ca.sumsqr(d_m) + k_h * ca.sumsqr(d_h))))
 
     # --- winch, rope and anchor tree
     # The tree stands vertical (slope frame: up = -g_dir) on its root plate, at the point

@@ -263,3 +263,32 @@ def test_slewing_crane_carries_the_inertia_of_its_links_not_of_a_point():
         assert T == pytest.approx(0.5 * w**2 * inertia, rel=1e-5)
         point = p["manipulator_mass_kg"] * ((cg[0] - base[0]) ** 2 + cg[2] ** 2)
         assert inertia > 1.2 * point
+
+
+def test_body_axes_springs_written_out_equal_the_ad_of_their_energy_and_dissipation():
+    """harvester.body_axes_spring's forces against -dV/dq - dD/dq' by AD, at random
+    (large) rotations and velocities."""
+    import casadi as ca
+
+    from model.harvester import body_axes_spring, body_rate_matrix
+
+    q, qd = ca.SX.sym("q", 9), ca.SX.sym("qd", 9)
+    c, ang, p = q[0:3], q[3:6], q[6:9]
+    R, W = body_rotation(*(ang[i] for i in range(3))), body_rate_matrix(*(ang[i] for i in range(3)))
+    b = ca.DM([1.9, -0.6, 1.3])
+    k, beta = ca.DM([5e8, 2e6, 4e8]), ca.DM([2e4, 1e4, 3e4])
+    rel = R.T @ (p - c) - b
+    V = 0.5 * ca.sum1(k * rel**2)
+    D = 0.5 * ca.sum1(beta * ca.jtimes(rel, q, qd) ** 2)
+    f_ad = -ca.gradient(V, q) - ca.gradient(D, qd)
+    s = body_axes_spring(R, W, W @ qd[3:6], c, qd[0:3], p, qd[6:9], b, k, beta)
+    f_ours = ca.vertcat(s.on_body, s.on_angles, s.on_point)
+    fn = ca.Function("f", [q, qd], [f_ad, f_ours, V, s.potential])
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        x = np.concatenate([rng.normal(0, 0.1, 3), rng.uniform(-1, 1, 3),
+                            np.array([1.9, -0.6, 1.3]) + rng.normal(0, 0.1, 3)])
+        v = rng.normal(0, 1, 9)
+        a, o, va, vo = (np.asarray(r).ravel() for r in fn(x, v))
+        np.testing.assert_allclose(o, a, rtol=1e-9, atol=1e-6 * np.abs(a).max())
+        assert vo == pytest.approx(va, rel=1e-12)
