@@ -292,3 +292,18 @@ def test_body_axes_springs_written_out_equal_the_ad_of_their_energy_and_dissipat
         a, o, va, vo = (np.asarray(r).ravel() for r in fn(x, v))
         np.testing.assert_allclose(o, a, rtol=1e-9, atol=1e-6 * np.abs(a).max())
         assert vo == pytest.approx(va, rel=1e-12)
+
+
+def test_the_whole_tangential_ground_force_respects_the_friction_limit():
+    """Friction bounds the tyre's elastic and viscous tangential force together: over the
+    baseline, in which the wheels slide and lift, |F_t| exceeds mu N by no more than the
+    regularisation (the excess that drives the slip: tens of newtons), never by the tyre
+    damping's own share."""
+    res = simulate("paper-fit", "paper")
+    loads = np.stack([res.output(f"wheel{k}_load_N") for k in range(1, 7)], axis=1)
+    use = np.stack([res.output(f"wheel{k}_friction_use") for k in range(1, 7)], axis=1)
+    limit = res.params["wheel_friction"] * loads
+    excess = use * limit - limit
+    assert (use[loads > 1e3] > 0.999).any()  # it does slide
+    assert excess[loads > 1.0].max() < 5 * res.params["friction_smoothing_N"]
+    assert use[loads > 5e3].max() < 1.02
