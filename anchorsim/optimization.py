@@ -185,7 +185,7 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
             diagnosis.append(f"{n} reaches its target only at {link['end_time_s']:.2f} s "
                              f"(cycle time {site.cycle_time:g} s)")
     if not site.allow_wheel_lift_off and kf["min_wheel_load_kN"] < site.min_wheel_load_kN:
-        diagnosis.append(f"a wheel unloads to {kf['min_wheel_load_kN']:.1f} kN "
+        diagnosis.append(f"a wheel unloads to {kf['min_wheel_load_kN']:.3g} kN "
                          f"(< {site.min_wheel_load_kN:g} kN) at best; at rest in the task's end "
                          f"pose the lightest wheel carries "
                          f"{opt.extra['end_pose_min_wheel_load_kN']:.1f} kN, so the motion "

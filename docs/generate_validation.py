@@ -51,6 +51,17 @@ def fig4_section(img: Path) -> list[str]:
     moment = run_sweep([parse_axis("slope_percent", "27:100:73")], load_parameters("paper-fit"),
                        plan, out_dir=None, workers=1, plots=False).table
     m27, m100 = moment["boom_lifting_moment_max_kNm"]
+    # The same instants of the plan: the moment follows the nominal crane motion, so the
+    # two runs differ only by the slope's tilt of gravity in the machine's frame.
+    runs_m = [simulate(load_parameters("paper-fit").replace(slope_percent=sl), plan)
+              for sl in (27.0, 100.0)]
+    n_common = min(len(r.time) for r in runs_m)
+    mom = [r.output("boom_lifting_moment_N_m")[:n_common] / 1e3 for r in runs_m]
+    i_peak = int(np.argmax(mom[0]))
+    ratio_peak = mom[1][i_peak] / mom[0][i_peak] - 1
+    ratio_start = mom[1][0] / mom[0][0] - 1
+    t_peak = runs_m[0].time[i_peak]
+    t_peak100 = runs_m[1].time[int(np.argmax(runs_m[1].output("boom_lifting_moment_N_m")))]
     r50 = simulate(load_parameters("paper-fit").replace(slope_percent=50.0), plan)
     x50 = r50.displacement("body_x") * 1e3
     lifts = [r50.time[np.argmax(w <= 0)] for w in
@@ -121,10 +132,17 @@ def fig4_section(img: Path) -> list[str]:
         "",
         f"**Boom lifting moment** (head + log about the boom pivot, the maximum over the "
         f"operation): {m27:.1f} kN m at 27 % and {m100:.1f} kN m at 100 % slope, "
-        f"{(m100 / m27 - 1) * 100:+.0f} %; the paper reports about +30 %. Ours counts only the "
-        "head and log; with the crane pointing downhill the slope tilts their weight "
-        "towards the boom's lever arm, but most of the operation is spent slewed to the "
-        "side, where the slope changes the lever little.",
+        f"{(m100 / m27 - 1) * 100:+.0f} %; the paper reports about +30 %. At matching instants "
+        f"of the plan: {ratio_start * 100:+.0f} % at the start (crane pointing downhill, log "
+        f"held at the cutting site) and {ratio_peak * 100:+.0f} % at t = {t_peak:.2f} s, "
+        f"where the 27 % run's moment peaks (the 100 % run peaks at {t_peak100:.2f} s): the "
+        "two maxima come from different phases of the motion, so their +2 % mixes "
+        "instants. None of these reaches the paper's +30 %. Ours counts only the head and "
+        "log (their weight and the nominal crane acceleration about the boom pivot, the "
+        "crane's own links not included); with the crane pointing downhill the slope tilts "
+        "their weight towards the boom's lever arm, slewed to the side it shortens the "
+        "lever. The paper does not say which loads its moment includes or at which instant "
+        "it compares.",
         "",
     ]
     return out
