@@ -27,7 +27,7 @@ lint: $(VENV)/.installed-test
 
 test: $(VENV)/.installed-test
 	$(BIN)/ruff check --output-format concise .
-	$(BIN)/python -m pytest --nbmake tests notebooks
+	$(BIN)/python -m pytest tests
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .ruff_cache

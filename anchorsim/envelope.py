@@ -111,11 +111,8 @@ def envelope_map(params: ParameterSet, plan: MotionPlan, req: Requirements,
 
 def plot_envelope(table: pd.DataFrame, req: Requirements, title: str):
     """Map of the limiting criterion over slope x pre-tension, with the safe boundary."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.colors import ListedColormap
+    from matplotlib.figure import Figure
     from matplotlib.patches import Patch
 
     cats = sorted(set(table["limit"]), key=lambda c: (c != "safe", c))
@@ -124,7 +121,8 @@ def plot_envelope(table: pd.DataFrame, req: Requirements, title: str):
     code = table["limit"].map({c: i for i, c in enumerate(cats)})
     grid = table.assign(code=code).pivot_table(index="pretension_kN", columns="slope_percent",
                                                values="code")
-    fig, ax = plt.subplots(figsize=(9, 5.5), constrained_layout=True)
+    fig = Figure(figsize=(9, 5.5), layout="constrained")
+    ax = fig.subplots()
     ax.pcolormesh(grid.columns, grid.index, grid.to_numpy(), shading="nearest",
                   cmap=ListedColormap(palette), vmin=-0.5, vmax=len(cats) - 0.5)
     multi = table[table["limit"].str.contains(r"\+")]

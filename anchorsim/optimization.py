@@ -273,20 +273,16 @@ def format_optimum(r: dict[str, Any]) -> str:
 
 def _plots(folder: Path, site: Site, opt: Optimum, check: SimulationResult,
            base: SimulationResult) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     fig = _tension_figure(opt, check, base)
     fig.savefig(folder / "rope_tension_before_after.png", dpi=110)
-    plt.close(fig)
     fig = _requirements_figure(site, opt, check, base)
     fig.savefig(folder / "requirements_before_after.png", dpi=110)
-    plt.close(fig)
     t = np.linspace(0, max(site.cycle_time, opt.plan.total_duration), 2000)
     sb, so = opt.baseline_plan.sample(t), opt.plan.sample(t)
-    fig, axs = plt.subplots(2, 4, figsize=(15, 6), sharex=True, constrained_layout=True)
+    fig = Figure(figsize=(15, 6), layout="constrained")
+    axs = fig.subplots(2, 4, sharex=True)
     for j, info in enumerate(LINKS):
         k = 1 / info.to_si
         axs[0, j].plot(t, sb.q[:, j] * k, label="baseline")
@@ -301,16 +297,13 @@ def _plots(folder: Path, site: Site, opt: Optimum, check: SimulationResult,
             a.grid(alpha=0.3)
     axs[0, 0].legend()
     fig.savefig(folder / "link_profiles_before_after.png", dpi=110)
-    plt.close(fig)
 
 
 def _tension_figure(opt: Optimum, check: SimulationResult, base: SimulationResult):
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(9, 4.5), constrained_layout=True)
+    fig = Figure(figsize=(9, 4.5), layout="constrained")
+    ax = fig.subplots()
     ax.plot(base.time, base.rope_tension / 1e3, label="baseline", lw=1.1)
     ax.plot(check.time, check.rope_tension / 1e3, label="optimum", lw=1.4)
     ax.axhline(opt.peak_limit_kN, color="C3", ls="--", label="allowed by the margins")
@@ -325,12 +318,10 @@ def _tension_figure(opt: Optimum, check: SimulationResult, base: SimulationResul
 def _requirements_figure(site: Site, opt: Optimum, check: SimulationResult,
                          base: SimulationResult):
     """Every requirement against time, before and after, with its limit."""
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axs = plt.subplots(3, 1, figsize=(9, 8), sharex=True, constrained_layout=True)
+    fig = Figure(figsize=(9, 8), layout="constrained")
+    axs = fig.subplots(3, 1, sharex=True)
     for res, label, lw in ((base, "baseline", 1.1), (check, "optimum", 1.4)):
         loads = res.wheel_loads
         axs[0].plot(res.time, res.rope_tension / 1e3, label=label, lw=lw)

@@ -4,10 +4,6 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -25,7 +21,8 @@ def plot_sweep(res: SweepResult) -> Figure:
 
 
 def _curves(df, x: str, res: SweepResult) -> Figure:
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 4.8), constrained_layout=True)
+    fig = Figure(figsize=(13, 4.8), layout="constrained")
+    (a1, a2) = fig.subplots(1, 2)
     xs = df[x]
     a1.plot(xs, df["rope_tension_max_kN"], "o-", label="max")
     a1.plot(xs, df["rope_tension_mean_kN"], "s-", label="mean")
@@ -55,7 +52,8 @@ def _heatmaps(df, x: str, y: str) -> Figure:
               ("rope_safety_factor_min", "rope margin n_r,min"),
               ("anchor_safety_factor_min", "anchor margin n_at,min"),
               ("harvester_slide_mm", "harvester slide [mm]"))
-    fig, axs = plt.subplots(1, 4, figsize=(18, 4.5), constrained_layout=True)
+    fig = Figure(figsize=(18, 4.5), layout="constrained")
+    axs = fig.subplots(1, 4)
     for ax, (col, label) in zip(axs, fields, strict=True):
         grid = df.pivot_table(index=y, columns=x, values=col)
         im = ax.pcolormesh(grid.columns, grid.index, grid.to_numpy(), shading="nearest")

@@ -4,10 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -22,7 +18,8 @@ WINDOWS = ((0.50, 0.55), (3.20, 3.25), (4.10, 4.15), (7.50, 7.55))
 def fig_forces(res: SimulationResult) -> Figure:
     """Fig. 2: operational force on the head (components and modulus)."""
     df = res.frame()
-    fig, ax = plt.subplots(figsize=(9, 4.5), constrained_layout=True)
+    fig = Figure(figsize=(9, 4.5), layout="constrained")
+    ax = fig.subplots()
     for col, label in (("operational_force_x_kN", "F_x (downhill)"),
                        ("operational_force_y_kN", "F_y (normal)"),
                        ("operational_force_z_kN", "F_z (contour)"),
@@ -41,7 +38,8 @@ def fig_rope_tension(res: SimulationResult, required_rope: float = 2.0,
     """Fig. 3: rope tension with the limits the safety margins allow."""
     df = res.frame()
     p = res.params
-    fig, ax = plt.subplots(figsize=(9, 4.5), constrained_layout=True)
+    fig = Figure(figsize=(9, 4.5), layout="constrained")
+    ax = fig.subplots()
     ax.plot(df["time_s"], df["rope_tension_kN"], color="C0", lw=1.3, label="rope tension S_r")
     ax.axhline(p["pretension_kN"], color="0.5", ls=":",
                label=f"pre-tension {p['pretension_kN']:g} kN")
@@ -64,8 +62,8 @@ def fig_displacements(res: SimulationResult) -> Figure:
     df = res.frame()
     rows = (("tree_mm", "anchor tree c.g. x [mm]"), ("winch_mm", "winch drum along rope [mm]"),
             ("head_x_mm", "head + log x [mm]"), ("body_x_mm", "harvester c.g. x [mm]"))
-    fig, axes = plt.subplots(len(rows), 1 + len(WINDOWS), figsize=(15, 9),
-                             constrained_layout=True, gridspec_kw={"width_ratios": [3, 1, 1, 1, 1]})
+    fig = Figure(figsize=(15, 9), layout="constrained")
+    axes = fig.subplots(len(rows), 1 + len(WINDOWS), gridspec_kw={"width_ratios": [3, 1, 1, 1, 1]})
     t = df["time_s"].to_numpy()
     for i, (col, label) in enumerate(rows):
         y = df[col].to_numpy()
@@ -91,7 +89,8 @@ def fig_ranges(res: SimulationResult) -> Figure:
     df = res.frame()
     cols = (("rope_tension_kN", "rope tension [kN]"), ("head_x_mm", "head x [mm]"),
             ("winch_mm", "winch [mm]"), ("tree_mm", "anchor tree [mm]"))
-    fig, axes = plt.subplots(1, 4, figsize=(14, 3.6), constrained_layout=True)
+    fig = Figure(figsize=(14, 3.6), layout="constrained")
+    axes = fig.subplots(1, 4)
     for ax, (col, label) in zip(axes, cols, strict=True):
         r = oscillation_ranges(df[col].to_numpy())
         r = r[r > 1e-9 * max(1.0, np.abs(df[col]).max())]
@@ -107,7 +106,8 @@ def fig_ranges(res: SimulationResult) -> Figure:
 def fig_wheel_loads(res: SimulationResult) -> Figure:
     """Wheel normal loads (lift-off where a load reaches zero)."""
     df = res.frame()
-    fig, ax = plt.subplots(figsize=(9, 4), constrained_layout=True)
+    fig = Figure(figsize=(9, 4), layout="constrained")
+    ax = fig.subplots()
     for k in range(1, 7):
         ax.plot(df["time_s"], df[f"wheel{k}_load_kN"], lw=1.1,
                 label=f"wheel {k} (axle {(k + 1) // 2}, {'+z' if k % 2 else '-z'} side)")
@@ -135,6 +135,5 @@ def save_figures(res: SimulationResult, folder: Path, dpi: int = 110) -> list[st
     for name, make in FIGURES.items():
         fig = make(res)
         fig.savefig(folder / name, dpi=dpi)
-        plt.close(fig)
         names.append(name)
     return names

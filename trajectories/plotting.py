@@ -2,10 +2,6 @@
 
 from __future__ import annotations
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 from matplotlib.figure import Figure
 
 from .links import LINKS
@@ -15,7 +11,8 @@ from .plan import MotionPlan
 def plot_plan(plan: MotionPlan, rate_hz: float = 1000.0) -> Figure:
     """Coordinate, speed and acceleration of the four links over time (boundary units)."""
     s = plan.sample(plan.time_grid(rate_hz))
-    fig, axes = plt.subplots(3, 4, figsize=(14, 7.5), sharex=True, constrained_layout=True)
+    fig = Figure(figsize=(14, 7.5), layout="constrained")
+    axes = fig.subplots(3, 4, sharex=True)
     rows = (("q", s.q, ""), ("speed", s.qd, "/s"), ("acceleration", s.qdd, "/s²"))
     for j, info in enumerate(LINKS):
         k = 1.0 / info.to_si
