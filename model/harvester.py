@@ -496,9 +496,10 @@ def build_model() -> HarvesterModel:
     pts_d = ca.jtimes(pts, lq, lqd)
     pts_dd = ca.jtimes(pts_d, lq, lqd) + ca.jtimes(pts_d, lqd, lqdd)
     j_d = ca.jtimes(j_slew_l, lq, lqd)
-    # The last link's angular velocity in body axes: slew about y, boom + handle about
-    # the horizontal hinge (-sin q1, 0, cos q1). Only its value is used (a rate).
-    link_rate = (lqd[0] * ca.vertcat(0, 1, 0)
+    # The last link's angular velocity in body axes: slew about -y (a positive column
+    # angle turns x towards +z, radial = (cos q1, 0, sin q1)), boom + handle about the
+    # horizontal hinge (-sin q1, 0, cos q1) (tested: d(link)/dt = w x link).
+    link_rate = (lqd[0] * ca.vertcat(0, -1, 0)
                  + (lqd[1] + lqd[2]) * ca.vertcat(-ca.sin(lq[0]), 0, ca.cos(lq[0])))
     # The link rate enters T (the slewing rotor below) as a value, so its "rate" is the
     # link's angular acceleration; nothing depends on its second derivative.

@@ -307,3 +307,30 @@ def test_the_whole_tangential_ground_force_respects_the_friction_limit():
     assert (use[loads > 1e3] > 0.999).any()  # it does slide
     assert excess[loads > 1.0].max() < 5 * res.params["friction_smoothing_N"]
     assert use[loads > 5e3].max() < 1.02
+
+
+def test_the_last_links_angular_velocity_turns_its_direction():
+    """The prescribed angular velocity of the crane's last link (body axes; it drives the
+    slewing rotor and the swing damper) is the rate at which the link's direction turns:
+    d/dt (handle direction) = w x (handle direction), slew and luffing together."""
+    from model.harvester import NPOINTS, build_model
+
+    model = build_model()
+    p = load_parameters("paper-fit")
+    pv = np.append(p.vector(), p["rope_length_m"])
+    npar = model.prescribed.sparsity_in(1).numel()
+
+    def handle_direction(q):
+        q1, q2, q3 = q[0], q[1], q[2]
+        radial = np.array([math.cos(q1), 0.0, math.sin(q1)])
+        return math.cos(q2 + q3) * radial + math.sin(q2 + q3) * np.array([0.0, 1.0, 0.0])
+
+    rng = np.random.default_rng(4)
+    for _ in range(10):
+        q, qd = rng.uniform(-1.5, 1.5, 4), rng.normal(0, 0.5, 4)
+        u = np.asarray(model.prescribed(np.concatenate([q, qd, np.zeros(4)]), pv[:npar])).ravel()
+        w = u[6:9]
+        assert u.size == 3 * NPOINTS
+        h = 1e-6
+        rate = (handle_direction(q + h * qd) - handle_direction(q - h * qd)) / (2 * h)
+        np.testing.assert_allclose(np.cross(w, handle_direction(q)), rate, atol=1e-8)
