@@ -6,6 +6,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from model.judge import Requirements, judge
 from model.parameters import ParameterSet
 from model.simulation import SimulationResult
 from model.simulation import simulate as _simulate
@@ -56,14 +57,15 @@ def simulate(config: str | Path | ParameterSet | None = None,
 def sweep(axes: dict[str, str | float], config: str | Path | ParameterSet | None = None,
           plan: str | Path | MotionPlan = "paper", *, workers: int | None = 1,
           scheduler: str | None = None, out_dir: str | Path | None = None, dt: float = 1e-4,
-          duration: float | None = None):
+          duration: float | None = None, requirements: Requirements | None = None):
     """Simulate every combination of parameter values.
 
     ``axes`` maps parameter names to ``"START:STOP:STEP"`` strings (STOP included) or single
     values, e.g. ``{"slope_percent": "50:100:5"}``. ``workers=1`` runs in this process;
     ``None`` starts a local Dask cluster with one process per core; ``scheduler`` uses an
-    existing Dask scheduler. Returns a ``SweepResult`` (``.table``, ``.knees``, ``.plot()``);
-    with ``out_dir`` the rows also stream to ``sweep.csv`` there (resumable).
+    existing Dask scheduler. Returns a ``SweepResult`` (``.table`` with every point judged
+    by ``requirements``: ``safe``, ``limiting``; ``.knees``, ``.plot()``); with ``out_dir``
+    the rows also stream to ``sweep.csv`` there (resumable).
     """
     from model.parameters import load_parameters
 
@@ -73,7 +75,8 @@ def sweep(axes: dict[str, str | float], config: str | Path | ParameterSet | None
     parsed = [parse_axis(k, str(v)) for k, v in axes.items()]
     return run_sweep(parsed, params, plan if isinstance(plan, MotionPlan) else load_plan(plan),
                      out_dir=Path(out_dir) if out_dir else None, dt=dt, duration=duration,
-                     workers=workers, scheduler=scheduler, plots=out_dir is not None)
+                     workers=workers, scheduler=scheduler, plots=out_dir is not None,
+                     requirements=requirements)
 
 
 def optimize(site: str | Path | None = None, config: str | None = None, *,
@@ -95,32 +98,16 @@ def optimize(site: str | Path | None = None, config: str | None = None, *,
     return optimize_and_check(load_site(site, base=config), mode, max_iter=max_iter)
 
 
-def safety_verdict(summary: dict[str, Any], required_rope: float, required_anchor: float,
-                   min_wheel_load_kN: float = 0.0) -> dict[str, Any]:
-    """Eqn. 17-18, lift-off and tip-over: which requirement holds, and the verdict."""
-    checks = {
-        "rope_margin": {"required": required_rope,
-                        "achieved": summary["rope_safety_factor"]["min"]},
-        "anchor_margin": {"required": required_anchor,
-                          "achieved": summary["anchor_safety_factor"]["min"]},
-        "wheel_contact": {"required_min_kN": min_wheel_load_kN,
-                          "achieved_min_kN": summary["min_wheel_load_kN"]},
-    }
-    checks["rope_margin"]["ok"] = checks["rope_margin"]["achieved"] >= required_rope
-    checks["anchor_margin"]["ok"] = checks["anchor_margin"]["achieved"] >= required_anchor
-    checks["wheel_contact"]["ok"] = summary["min_wheel_load_kN"] > min_wheel_load_kN
-    tip = summary.get("tip_over")
-    checks["tip_over"] = {"ok": tip is None,
-                          "stability_margin_min": summary.get("stability_margin_min"),
-                          **({"description": tip["description"]} if tip else {})}
-    return {"checks": checks, "safe": all(c["ok"] for c in checks.values())}
+def run_figures(res: SimulationResult) -> dict[str, Any]:
+    """The figures the judge reads, with the tip-over said in words."""
+    return {**res.key_figures(),
+            "tip_over_description": res.tipped.describe() if res.tipped else None}
 
 
-def simulation_report(res: SimulationResult, required_rope: float,
-                      required_anchor: float) -> dict[str, Any]:
+def simulation_report(res: SimulationResult, req: Requirements) -> dict[str, Any]:
     """summary.json content: key figures, verdict, inputs and provenance."""
     summary = res.summary()
-    summary["safety"] = safety_verdict(summary, required_rope, required_anchor)
+    summary["verdict"] = judge(run_figures(res), req).as_dict()
     inputs = {
         "parameter_set": res.params.name,
         "parameters": res.params.as_dict(),
@@ -128,24 +115,24 @@ def simulation_report(res: SimulationResult, required_rope: float,
         "plan": plan_to_dict(res.plan),
         "time_step_s": res.dt,
         "duration_s": float(res.time[-1]),
-        "required_rope_safety_factor": required_rope,
-        "required_anchor_safety_factor": required_anchor,
+        "requirements": req.as_dict(),
     }
     return {**summary, "provenance": provenance(inputs)}
 
 
 def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
                    duration: float | None, out_dir: Path, plots: bool = True,
-                   csv_rate: float = 1000.0, required_rope_factor: float = 2.0,
-                   required_anchor_factor: float = 2.0, fail_unsafe: bool = False,
+                   csv_rate: float = 1000.0, requirements: Requirements | None = None,
+                   fail_unsafe: bool = False,
                    echo: Callable[[str], None] = print) -> SimulationResult:
     """Simulate, write the result folder atomically and print the key figures."""
     from .cli import UnsafeResultError
 
+    req = requirements or Requirements()
     plan = plan if isinstance(plan, MotionPlan) else load_plan(plan)
     with progress_bar("simulating", "step", unit_scale=True, leave=False) as progress:
         res = _simulate(params, plan, dt=dt, duration=duration, progress=progress)
-    report = simulation_report(res, required_rope_factor, required_anchor_factor)
+    report = simulation_report(res, req)
     df = res.frame()
     every = max(1, round(1.0 / (csv_rate * dt)))
     with atomic_output_dir(out_dir) as tmp:
@@ -156,55 +143,42 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
         if plots:
             from model.plotting import save_figures
 
-            names = save_figures(res, tmp)
+            names = save_figures(res, tmp, req)
     echo(format_summary(report))
     echo(f"wrote {out_dir}/: timeseries.parquet ({len(df)} rows), timeseries.csv "
          f"(every {every} steps), summary.json" + (f", {len(names)} plots" if names else ""))
-    if fail_unsafe and not report["safety"]["safe"]:
-        raise UnsafeResultError(_unsafe_reasons(report["safety"]))
+    if fail_unsafe and not report["verdict"]["safe"]:
+        raise UnsafeResultError("; ".join(report["verdict"]["reasons"]))
     return res
 
 
 def format_summary(report: dict[str, Any]) -> str:
     """A few lines a forestry engineer reads first."""
-    t, s = report["rope_tension_kN"], report["safety"]["checks"]
+    t, v = report["rope_tension_kN"], report["verdict"]
+    req, failed = v["requirements"], set(v["failed"])
     init = report["initial_state"]
+    moved = abs(init["settled_slide_mm"]) + abs(report["harvester_slide_mm"])
     lines = [
         f"rope tension   min {t['min']:.2f}  mean {t['mean']:.2f}  max {t['max']:.2f} kN "
         f"(initial {init['rope_tension_kN']:.2f} kN"
         + (", pre-tension below the static need: friction at its limit" if init[
             "friction_saturated"] else "") + ")",
-        f"rope margin    n_r,min  = {s['rope_margin']['achieved']:.2f} "
-        f"(required {s['rope_margin']['required']:g}) "
-        f"{'ok' if s['rope_margin']['ok'] else 'NOT MET'}",
-        f"anchor margin  n_at,min = {s['anchor_margin']['achieved']:.2f} "
-        f"(required {s['anchor_margin']['required']:g}) "
-        f"{'ok' if s['anchor_margin']['ok'] else 'NOT MET'}",
-        f"harvester slide along the slope {report['harvester_slide_mm']:.1f} mm; smallest wheel "
-        f"load {report['min_wheel_load_kN']:.1f} kN"
-        + (" (a wheel lifts off)" if not s["wheel_contact"]["ok"] else ""),
+        f"rope margin    n_r,min  = {report['rope_safety_factor']['min']:.2f} "
+        f"(required {req['rope_safety_factor']:g}) "
+        f"{'NOT MET' if 'rope' in failed else 'ok'}",
+        f"anchor margin  n_at,min = {report['anchor_safety_factor']['min']:.2f} "
+        f"(required {req['anchor_safety_factor']:g}) "
+        f"{'NOT MET' if 'anchor' in failed else 'ok'}",
+        f"harvester moves {moved:.1f} mm along the slope (tolerance "
+        f"{req['slide_tolerance_mm']:g} mm); smallest wheel load "
+        f"{report['min_wheel_load_kN']:.2f} kN (required "
+        + ("none: lift-off allowed" if req["allow_wheel_lift_off"] else
+           f"{req['min_wheel_load_kN']:g} kN") + ")",
         *([f"TIPPED OVER: {report['tip_over']['description']} (the run stops there)"]
           if report.get("tip_over") else []),
-        "verdict: " + ("SAFE" if report["safety"]["safe"] else
-                       "UNSAFE: " + _unsafe_reasons(report["safety"])),
+        "verdict: " + ("SAFE" if v["safe"] else "UNSAFE: " + "; ".join(v["reasons"])),
     ]
     return "\n".join(lines)
-
-
-def _unsafe_reasons(safety: dict[str, Any]) -> str:
-    c = safety["checks"]
-    out = []
-    if not c["rope_margin"]["ok"]:
-        out.append(f"rope margin {c['rope_margin']['achieved']:.2f} < "
-                   f"{c['rope_margin']['required']:g}")
-    if not c["anchor_margin"]["ok"]:
-        out.append(f"anchor margin {c['anchor_margin']['achieved']:.2f} < "
-                   f"{c['anchor_margin']['required']:g}")
-    if not c["wheel_contact"]["ok"]:
-        out.append("a wheel lifts off")
-    if not c["tip_over"]["ok"]:
-        out.append(c["tip_over"]["description"])
-    return "; ".join(out)
 
 
 def run_modes(params: ParameterSet, plan: MotionPlan | str, *, dt: float,

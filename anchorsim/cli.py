@@ -123,12 +123,46 @@ DT_OPTION = click.option("--dt", type=float, default=1e-4, show_default=True,
 DURATION_OPTION = click.option(
     "--duration", type=float, default=None, metavar="SECONDS",
     help="Simulated time [s] (default: the plan's; longer keeps the crane still).")
-ROPE_FACTOR_OPTION = click.option(
-    "--required-rope-factor", type=float, default=2.0, show_default=True, metavar="N",
-    help="Required rope margin [n_r] (breaking force / tension).")
-ANCHOR_FACTOR_OPTION = click.option(
-    "--required-anchor-factor", type=float, default=2.0, show_default=True, metavar="N",
-    help="Required anchor margin [n_at] (uprooting force / pull).")
+_REQUIREMENT_OPTIONS = (
+    click.option("--required-rope-factor", "rope_safety_factor", type=float, default=2.0,
+                 show_default=True, metavar="N",
+                 help="Required rope margin [n_r] (breaking force / tension)."),
+    click.option("--required-anchor-factor", "anchor_safety_factor", type=float,
+                 default=2.0, show_default=True, metavar="N",
+                 help="Required anchor margin [n_at] (uprooting force / pull across the "
+                      "stem)."),
+    click.option("--slide-tolerance-mm", "slide_tolerance_mm", type=float, default=10.0,
+                 show_default=True, metavar="MM",
+                 help="Largest admissible movement along the slope [mm] (settling when "
+                      "parked plus the operation's slide)."),
+    click.option("--min-wheel-load-kN", "min_wheel_load_kN", type=float, default=0.5,
+                 show_default=True, metavar="KN",
+                 help="Smallest admissible load on any wheel [kN]."),
+    click.option("--allow-wheel-lift-off", "allow_wheel_lift_off", is_flag=True,
+                 help="Accept wheels leaving the ground (tipping over never is)."),
+)
+
+
+def requirement_options(f):
+    """The requirement options every judging command takes, passed on as one
+    ``requirements`` argument (``model.judge.Requirements``)."""
+    import functools
+
+    @functools.wraps(f)
+    def wrapper(*args, rope_safety_factor, anchor_safety_factor, slide_tolerance_mm,
+                min_wheel_load_kN, allow_wheel_lift_off, **kwargs):
+        from model.judge import Requirements
+
+        try:
+            req = Requirements(rope_safety_factor, anchor_safety_factor, slide_tolerance_mm,
+                               min_wheel_load_kN, allow_wheel_lift_off)
+        except ValueError as exc:
+            raise click.BadParameter(str(exc)) from None
+        return f(*args, requirements=req, **kwargs)
+
+    for option in reversed(_REQUIREMENT_OPTIONS):
+        wrapper = option(wrapper)
+    return wrapper
 WORKERS_OPTION = click.option(
     "--workers", type=click.IntRange(min=1), default=None, metavar="N",
     help="Local Dask worker processes (default: one per core; 1 = serial).")
@@ -154,8 +188,6 @@ def _parameters(config: str | None, slope: float | None,
 @PRETENSION_OPTION
 @DT_OPTION
 @DURATION_OPTION
-@ROPE_FACTOR_OPTION
-@ANCHOR_FACTOR_OPTION
 @click.option("--csv-rate", type=click.FloatRange(min=0, min_open=True), default=1000.0,
               show_default=True, metavar="HZ",
               help="Sampling rate of timeseries.csv [Hz]; the parquet file has every step.")
@@ -165,10 +197,10 @@ def _parameters(config: str | None, slope: float | None,
               default=Path("out/simulate"), show_default=True, metavar="DIR",
               help="Output folder.")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
+@requirement_options
 def simulate(config: str | None, plan_name: str, slope: float | None,
-             pretension: float | None, dt: float, duration: float | None,
-             required_rope_factor: float, required_anchor_factor: float, csv_rate: float,
-             fail_unsafe: bool, out_dir: Path, no_plots: bool) -> None:
+             pretension: float | None, dt: float, duration: float | None, csv_rate: float,
+             fail_unsafe: bool, out_dir: Path, no_plots: bool, requirements) -> None:
     """Simulate one crane operation: rope tension, margins, displacements, wheel loads.
 
     With no options: the paper's baseline (Tab. 1 parameters, Tab. 2 motion, 0.1 ms).
@@ -180,9 +212,7 @@ def simulate(config: str | None, plan_name: str, slope: float | None,
 
     params = _parameters(config, slope, pretension)
     run_simulation(params, plan_name, dt=dt, duration=duration, out_dir=out_dir,
-                   plots=not no_plots, csv_rate=csv_rate,
-                   required_rope_factor=required_rope_factor,
-                   required_anchor_factor=required_anchor_factor,
+                   plots=not no_plots, csv_rate=csv_rate, requirements=requirements,
                    fail_unsafe=fail_unsafe, echo=click.echo)
 
 
@@ -219,15 +249,17 @@ def modes(config: str | None, plan_name: str, slope: float | None, pretension: f
 @WORKERS_OPTION
 @SCHEDULER_OPTION
 @click.option("--no-plots", is_flag=True, help="Skip sweep.png.")
+@requirement_options
 def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
           duration: float | None, out_dir: Path, workers: int | None, scheduler: str | None,
-          no_plots: bool) -> None:
+          no_plots: bool, requirements) -> None:
     """Simulate a cartesian product of parameter values, in parallel on Dask.
 
     Each PARAM is a parameter name of the TOML file (slope_percent, pretension_kN,
     rope_length_m, harvester_mass_kg, wheel_friction, log_length_m, anchor_capacity_kN,
     ...; see docs/parameters.md) followed by START:STOP:STEP in its unit (STOP included).
-    Rows stream to DIR/sweep.csv; running the same sweep again into DIR resumes it. With
+    Rows stream to DIR/sweep.csv; running the same sweep again into DIR resumes it. Every
+    point is judged like `simulate` judges a run (columns safe, limiting, failed). With
     slope_percent swept, the knee (the slope above which the rope, not the wheels, holds
     the machine) is printed and written to DIR/knee.json.
     """
@@ -249,7 +281,7 @@ def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
     with progress_bar("sweep", "point") as progress:
         res = run_sweep(parsed, params, motion, out_dir=out_dir, dt=dt, duration=duration,
                         workers=workers, scheduler=scheduler, progress=progress,
-                        plots=not no_plots)
+                        plots=not no_plots, requirements=requirements)
     bad = (res.table["status"] != "ok").sum()
     click.echo(res.table.drop(columns=["elapsed_s"]).to_string(
         index=False, float_format=lambda v: f"{v:.3g}"))
@@ -263,10 +295,6 @@ def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
 @cli.command()
 @CONFIG_OPTION
 @PLAN_OPTION
-@ROPE_FACTOR_OPTION
-@ANCHOR_FACTOR_OPTION
-@click.option("--slide-tolerance-mm", type=float, default=10.0, show_default=True,
-              metavar="MM", help="Largest admissible movement down the slope [mm].")
 @click.option("--slopes", default="30:100:5", show_default=True, metavar="START:STOP:STEP",
               help="Slopes of the map [%].")
 @click.option("--pretensions", default="5:50:5", show_default=True,
@@ -280,10 +308,11 @@ def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
               default=Path("out/envelope"), show_default=True, metavar="DIR",
               help="Folder for envelope.csv, envelope.png, envelope.json.")
 @click.option("--no-plots", is_flag=True, help="Skip envelope.png.")
-def envelope(config: str | None, plan_name: str, required_rope_factor: float,
-             required_anchor_factor: float, slide_tolerance_mm: float, slopes: str,
+@requirement_options
+def envelope(config: str | None, plan_name: str, slopes: str,
              pretensions: str, dt: float, duration: float | None, workers: int | None,
-             scheduler: str | None, no_map: bool, out_dir: Path, no_plots: bool) -> None:
+             scheduler: str | None, no_map: bool, out_dir: Path, no_plots: bool,
+             requirements) -> None:
     """The safe operating envelope of a setup.
 
     First the largest slope at which the setup (its own pre-tension) holds both margins
@@ -296,7 +325,7 @@ def envelope(config: str | None, plan_name: str, required_rope_factor: float,
 
     from trajectories import load_plan
 
-    from .envelope import Requirements, boundary, envelope_map, max_safe_slope, write_envelope
+    from .envelope import boundary, envelope_map, max_safe_slope, write_envelope
     from .output import atomic_output_dir, progress_bar, provenance
     from .sweeps import parse_axis
 
@@ -304,7 +333,7 @@ def envelope(config: str | None, plan_name: str, required_rope_factor: float,
         raise click.UsageError("give either --workers or --scheduler, not both")
     params = _parameters(config, None, None)
     motion = load_plan(plan_name)
-    req = Requirements(required_rope_factor, required_anchor_factor, slide_tolerance_mm)
+    req = requirements
     s_axis, p_axis = parse_axis("slope_percent", slopes), parse_axis("pretension_kN", pretensions)
     with tqdm(desc="largest safe slope", unit="run", disable=None) as bar:
         lim = max_safe_slope(params, motion, req, dt=dt, duration=duration,
@@ -319,7 +348,7 @@ def envelope(config: str | None, plan_name: str, required_rope_factor: float,
     with atomic_output_dir(out_dir) as tmp:
         record = {"max_safe_slope_percent": lim.max_safe_slope_percent,
                   "limited_by": list(lim.limited_by), "simulations": lim.simulations,
-                  "requirements": req.__dict__}
+                  "requirements": req.as_dict()}
         if not no_map:
             with progress_bar("map", "point") as progress:
                 table = envelope_map(params, motion, req, s_axis, p_axis, out_dir=None, dt=dt,

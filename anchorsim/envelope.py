@@ -1,9 +1,8 @@
-"""The safe operating envelope: where a setup holds both margins and does not slide.
+"""The safe operating envelope: where a setup meets every requirement.
 
-A point (slope, pre-tension, ...) is safe when, over the whole operation,
-``n_r,min >= [n_r]`` (eqn. 17), ``n_at,min >= [n_at]`` (eqn. 18) and the harvester moves
-along the slope by no more than a tolerance (settling when parked plus sliding during the
-operation, up or down). Wheel lift-off is reported beside, not counted.
+A point (slope, pre-tension, ...) is safe when ``model.judge`` says so over the whole
+operation (the same judgement as ``simulate`` and ``optimize``): no tip-over, both
+margins, the movement along the slope within its tolerance, every wheel loaded.
 """
 
 from __future__ import annotations
@@ -17,37 +16,16 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from model.judge import Requirements
 from model.parameters import ParameterSet
 from trajectories import MotionPlan
 
-from .sweeps import SweepAxis, run_point, run_sweep
-
-CRITERIA = ("rope", "anchor", "slide")
-
-
-@dataclass(frozen=True)
-class Requirements:
-    """What 'safe' means: required margins and the sliding tolerance."""
-
-    rope_factor: float = 2.0
-    anchor_factor: float = 2.0
-    slide_tolerance_mm: float = 10.0
+from .sweeps import SweepAxis, row_verdict, run_point, run_sweep
 
 
 def limits(row: dict[str, Any], req: Requirements) -> list[str]:
-    """Which criteria a simulated point violates ([] = safe)."""
-    if row.get("status") != "ok":
-        return ["error"]
-    out = []
-    if row["rope_safety_factor_min"] < req.rope_factor:
-        out.append("rope")
-    if row["anchor_safety_factor_min"] < req.anchor_factor:
-        out.append("anchor")
-    # Distance moved along the slope: settling when parked plus the operation's slide
-    # (which may go uphill when the rope pulls harder than the slope).
-    if abs(row["initial_slide_mm"]) + abs(row["harvester_slide_mm"]) > req.slide_tolerance_mm:
-        out.append("slide")
-    return out
+    """The criteria a simulated point fails, in the judge's order ([] = safe)."""
+    return list(row_verdict(row, req).failed)
 
 
 @dataclass(frozen=True)
@@ -99,14 +77,11 @@ def envelope_map(params: ParameterSet, plan: MotionPlan, req: Requirements,
                  dt: float = 1e-4, duration: float | None = None, workers: int | None = None,
                  scheduler: str | None = None,
                  progress: Callable[[int, int], None] | None = None) -> pd.DataFrame:
-    """Slope x pre-tension map; each point with what limits it (``limit`` column)."""
+    """Slope x pre-tension map; each point judged (``safe``, ``limiting``, ``failed``)."""
     res = run_sweep([slopes, pretensions], params, plan, out_dir=out_dir, dt=dt,
                     duration=duration, workers=workers, scheduler=scheduler,
-                    progress=progress, plots=False)
-    table = res.table.copy()
-    table["limit"] = ["+".join(limits(r, req)) or "safe" for r in table.to_dict("records")]
-    table["wheel_lift_off"] = table["min_wheel_load_kN"] <= 0.0
-    return table
+                    progress=progress, plots=False, requirements=req)
+    return res.table
 
 
 def plot_envelope(table: pd.DataFrame, req: Requirements, title: str):
@@ -115,17 +90,19 @@ def plot_envelope(table: pd.DataFrame, req: Requirements, title: str):
     from matplotlib.figure import Figure
     from matplotlib.patches import Patch
 
-    cats = sorted(set(table["limit"]), key=lambda c: (c != "safe", c))
-    colours = {"safe": "#4caf50", "rope": "#e53935", "anchor": "#fb8c00", "slide": "#1e88e5"}
+    label = table["failed"].where(~table["safe"], "safe")
+    cats = sorted(set(label), key=lambda c: (c != "safe", c))
+    colours = {"safe": "#4caf50", "tip_over": "#6a1b9a", "rope": "#e53935",
+               "anchor": "#fb8c00", "slide": "#1e88e5", "wheel_load": "#8d6e63"}
     palette = [colours.get(c, colours.get(c.split("+")[0], "#777")) for c in cats]
-    code = table["limit"].map({c: i for i, c in enumerate(cats)})
+    code = label.map({c: i for i, c in enumerate(cats)})
     grid = table.assign(code=code).pivot_table(index="pretension_kN", columns="slope_percent",
                                                values="code")
     fig = Figure(figsize=(9, 5.5), layout="constrained")
     ax = fig.subplots()
     ax.pcolormesh(grid.columns, grid.index, grid.to_numpy(), shading="nearest",
                   cmap=ListedColormap(palette), vmin=-0.5, vmax=len(cats) - 0.5)
-    multi = table[table["limit"].str.contains(r"\+")]
+    multi = table[table["failed"].str.contains(r"\+")]
     ax.scatter(multi["slope_percent"], multi["pretension_kN"], marker="x", color="k", s=14,
                label="more than one criterion")
     lift = table[table["wheel_lift_off"]]
@@ -136,8 +113,11 @@ def plot_envelope(table: pd.DataFrame, req: Requirements, title: str):
               loc="upper left", bbox_to_anchor=(1.01, 1))
     ax.set_xlabel("slope [%]")
     ax.set_ylabel("pre-tension [kN]")
-    ax.set_title(f"{title}: safe where n_r >= {req.rope_factor:g}, n_at >= "
-                 f"{req.anchor_factor:g}, slide <= {req.slide_tolerance_mm:g} mm")
+    wheel = ("lift-off allowed" if req.allow_wheel_lift_off else
+             f"wheels >= {req.min_wheel_load_kN:g} kN")
+    ax.set_title(f"{title}: safe where n_r >= {req.rope_safety_factor:g}, n_at >= "
+                 f"{req.anchor_safety_factor:g}, moved <= {req.slide_tolerance_mm:g} mm, "
+                 f"{wheel}, no tip-over", fontsize=9)
     return fig
 
 
@@ -154,7 +134,7 @@ def boundary(table: pd.DataFrame) -> pd.DataFrame:
     """Per pre-tension, the largest slope of the map that is safe (nan if none)."""
     rows = []
     for s_r0, g in table.groupby("pretension_kN"):
-        safe = g[g["limit"] == "safe"]["slope_percent"]
+        safe = g[g["safe"]]["slope_percent"]
         rows.append({"pretension_kN": s_r0,
                      "max_safe_slope_percent": float(safe.max()) if len(safe) else np.nan})
     return pd.DataFrame(rows)

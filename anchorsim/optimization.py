@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from model import anchor_tree
+from model.judge import judge
 from model.simulation import SimulationResult, simulate
 from optimize import InfeasibleSiteError, Optimum, Site, optimize_site
 from optimize.evaluate import BETA_KN, NLP_DT
@@ -21,6 +22,7 @@ from .output import atomic_output_dir, provenance, write_json
 
 def site_inputs(site: Site) -> dict[str, Any]:
     """What defines the optimisation, for the result file."""
+    req = site.requirements
     return {
         "site": site.name,
         "parameters": site.params.as_dict(),
@@ -30,11 +32,11 @@ def site_inputs(site: Site) -> dict[str, Any]:
         "cycle_time_s": site.cycle_time,
         "settle_time_s": site.settle_time,
         "pretension_range_kN": list(site.pretension_range_kN),
-        "required_rope_safety_factor": site.rope_safety_factor,
-        "required_anchor_safety_factor": site.anchor_safety_factor,
-        "slide_tolerance_mm": site.slide_tolerance_mm,
-        "min_wheel_load_kN": site.min_wheel_load_kN,
-        "allow_wheel_lift_off": site.allow_wheel_lift_off,
+        "required_rope_safety_factor": req.rope_safety_factor,
+        "required_anchor_safety_factor": req.anchor_safety_factor,
+        "slide_tolerance_mm": req.slide_tolerance_mm,
+        "min_wheel_load_kN": req.min_wheel_load_kN,
+        "allow_wheel_lift_off": req.allow_wheel_lift_off,
         "rules": [vars(r) for r in site.rules],
         "baseline_plan": plan_to_dict(site.baseline),
     }
@@ -89,6 +91,7 @@ def optimize_and_check(site: Site, mode: str, *, max_iter: int = 30,
 def run_optimization(site: Site, mode: str, out_dir: Path, *, plots: bool = True,
                      max_iter: int = 30, echo: Callable[[str], None] = print) -> dict[str, Any]:
     """Optimise, re-simulate the exported plan at 0.1 ms, write the folder atomically."""
+    req = site.requirements
     from tqdm import tqdm
 
     from .cli import UnsafeResultError
@@ -103,8 +106,8 @@ def run_optimization(site: Site, mode: str, out_dir: Path, *, plots: bool = True
             res = optimize_and_check(site, mode, max_iter=max_iter, progress=progress)
         except InfeasibleSiteError as exc:
             record = {"status": "infeasible", "diagnosis": exc.diagnosis, "message": str(exc),
-                      "required_rope_safety_factor": site.rope_safety_factor,
-                      "required_anchor_safety_factor": site.anchor_safety_factor,
+                      "required_rope_safety_factor": req.rope_safety_factor,
+                      "required_anchor_safety_factor": req.anchor_safety_factor,
                       "provenance": provenance(site_inputs(site))}
             with atomic_output_dir(out_dir) as tmp:
                 write_json(tmp / "optimum.json", record)
@@ -143,6 +146,7 @@ def after_the_moves(site: Site, check: SimulationResult) -> dict[str, float] | N
 def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
                    base: SimulationResult) -> dict[str, Any]:
     """optimum.json content (figures over the cycle and the settling time after it)."""
+    req = site.requirements
     kf, bf = check.key_figures(), base.key_figures()
     nlp_peak = opt.measures["true_peak_kN"]
     links = {}
@@ -160,33 +164,37 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
             f"peak_speed_{info.unit}_s": prof.peak_speed * k,
         }
     diagnosis = []
+    verdict = judge({**kf, "tip_over_description": check.tipped.describe()
+                     if check.tipped else None}, req)
+    if check.tipped:
+        diagnosis.append(f"{check.tipped.describe()} with this plan")
     limit = opt.peak_limit_kN
     if kf["rope_tension_max_kN"] > limit * 1.001:
-        anchor = anchor_tree.capacity_kN(site.params.values) / site.anchor_safety_factor
-        rope = site.params["rope_breaking_force_kN"] / site.rope_safety_factor
+        anchor = anchor_tree.capacity_kN(site.params.values) / req.anchor_safety_factor
+        rope = site.params["rope_breaking_force_kN"] / req.rope_safety_factor
         which = "anchor" if anchor < rope else "rope"
         if which == "anchor":
             diagnosis.append(
                 f"anchor margin at best {kf['anchor_safety_factor_min']:.2f} < "
-                f"{site.anchor_safety_factor:g}: an anchor resisting at least "
-                f"{site.anchor_safety_factor * kf['rope_tension_max_kN']:.1f} kN, or a second "
+                f"{req.anchor_safety_factor:g}: an anchor resisting at least "
+                f"{req.anchor_safety_factor * kf['rope_tension_max_kN']:.1f} kN, or a second "
                 "anchor, is needed")
         else:
             diagnosis.append(f"rope margin at best {kf['rope_safety_factor_min']:.2f} < "
-                             f"{site.rope_safety_factor:g}")
+                             f"{req.rope_safety_factor:g}")
     moved = abs(kf["initial_slide_mm"]) + abs(kf["harvester_slide_mm"])
-    if moved > site.slide_tolerance_mm * 1.01:
+    if moved > req.slide_tolerance_mm * 1.01:
         diagnosis.append(f"the harvester moves {moved:.1f} mm along the slope at best "
-                         f"(> {site.slide_tolerance_mm:g} mm): a tolerance of {moved:.1f} mm, "
+                         f"(> {req.slide_tolerance_mm:g} mm): a tolerance of {moved:.1f} mm, "
                          "more pre-tension (with an anchor that takes it) or a longer cycle "
                          "time would be needed")
     for n, link in links.items():
         if link["end_time_s"] > site.cycle_time * (1 + 1e-6):
             diagnosis.append(f"{n} reaches its target only at {link['end_time_s']:.2f} s "
                              f"(cycle time {site.cycle_time:g} s)")
-    if not site.allow_wheel_lift_off and kf["min_wheel_load_kN"] < site.min_wheel_load_kN:
+    if not req.allow_wheel_lift_off and kf["min_wheel_load_kN"] < req.min_wheel_load_kN:
         diagnosis.append(f"a wheel unloads to {kf['min_wheel_load_kN']:.3g} kN "
-                         f"(< {site.min_wheel_load_kN:g} kN) at best; at rest in the task's end "
+                         f"(< {req.min_wheel_load_kN:g} kN) at best; at rest in the task's end "
                          f"pose the lightest wheel carries "
                          f"{opt.extra['end_pose_min_wheel_load_kN']:.1f} kN, so the motion "
                          "must stay within that: give the task a longer cycle time, change its "
@@ -201,6 +209,8 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
         "status": ("infeasible" if diagnosis else "optimal" if opt.converged else "feasible"),
         "feasible": not diagnosis,
         "diagnosis": diagnosis,
+        # The same judge as simulate, sweep and envelope, on the re-simulated optimum.
+        "verdict": verdict.as_dict(),
         "mode": opt.mode,
         "pretension_kN": opt.candidate.pretension / 1e3,
         "peak_rope_tension_kN": kf["rope_tension_max_kN"],
@@ -208,8 +218,8 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
         "peak_allowed_kN": limit,
         "rope_safety_factor": kf["rope_safety_factor_min"],
         "anchor_safety_factor": kf["anchor_safety_factor_min"],
-        "required_rope_safety_factor": site.rope_safety_factor,
-        "required_anchor_safety_factor": site.anchor_safety_factor,
+        "required_rope_safety_factor": req.rope_safety_factor,
+        "required_anchor_safety_factor": req.anchor_safety_factor,
         "harvester_slide_mm": kf["harvester_slide_mm"],
         "initial_slide_mm": kf["initial_slide_mm"],
         "min_wheel_load_kN": kf["min_wheel_load_kN"],
@@ -318,6 +328,7 @@ def _tension_figure(opt: Optimum, check: SimulationResult, base: SimulationResul
 def _requirements_figure(site: Site, opt: Optimum, check: SimulationResult,
                          base: SimulationResult):
     """Every requirement against time, before and after, with its limit."""
+    req = site.requirements
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(9, 8), layout="constrained")
@@ -330,11 +341,11 @@ def _requirements_figure(site: Site, opt: Optimum, check: SimulationResult,
         axs[2].plot(res.time, loads.min(axis=1) / 1e3, label=label, lw=lw)
     axs[0].axhline(opt.peak_limit_kN, color="C3", ls="--", label="allowed by the margins")
     axs[0].set_ylabel("rope tension [kN]")
-    axs[1].axhline(site.slide_tolerance_mm, color="C3", ls="--", label="tolerance (at the end)")
-    axs[1].axhline(-site.slide_tolerance_mm, color="C3", ls="--")
+    axs[1].axhline(req.slide_tolerance_mm, color="C3", ls="--", label="tolerance (at the end)")
+    axs[1].axhline(-req.slide_tolerance_mm, color="C3", ls="--")
     axs[1].set_ylabel("movement along the slope [mm]\n(incl. settling when parked)")
-    if not site.allow_wheel_lift_off:
-        axs[2].axhline(site.min_wheel_load_kN, color="C3", ls="--", label="required minimum")
+    if not req.allow_wheel_lift_off:
+        axs[2].axhline(req.min_wheel_load_kN, color="C3", ls="--", label="required minimum")
     axs[2].set_ylabel("smallest wheel load [kN]")
     axs[2].set_xlabel("time [s]  (dotted: the cycle time; after it the crane is at rest)")
     axs[0].set_title("Requirements before and after optimisation")

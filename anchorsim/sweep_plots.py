@@ -37,7 +37,11 @@ def _curves(df, x: str, res: SweepResult) -> Figure:
     a1.legend(fontsize=8)
     a2.plot(xs, df["rope_safety_factor_min"], "o-", label="rope margin n_r,min")
     a2.plot(xs, df["anchor_safety_factor_min"], "s-", label="anchor margin n_at,min")
-    a2.axhline(2.0, color="C3", ls="--", lw=0.8, label="[n] = 2")
+    req = res.requirements
+    a2.axhline(req.rope_safety_factor, color="C0", ls="--", lw=0.8,
+               label=f"[n_r] = {req.rope_safety_factor:g}")
+    a2.axhline(req.anchor_safety_factor, color="C1", ls=":", lw=0.8,
+               label=f"[n_at] = {req.anchor_safety_factor:g}")
     a2.set_xlabel(x)
     a2.set_ylabel("safety factor [-]")
     a2.set_yscale("log")

@@ -17,21 +17,23 @@ import math
 import os
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from model.judge import Requirements, Verdict, judge
 from model.parameters import DEFINITION_BY_KEY, ParameterError, ParameterSet, _known
 from trajectories import MotionPlan, plan_to_dict
 
 METRICS: tuple[str, ...] = (
     "rope_tension_min_kN", "rope_tension_max_kN", "rope_tension_mean_kN",
     "rope_tension_range_kN", "rope_safety_factor_min", "anchor_safety_factor_min",
-    "harvester_slide_mm", "min_wheel_load_kN", "boom_lifting_moment_max_kNm",
-    "initial_rope_tension_kN", "initial_slide_mm", "initial_friction_saturated",
+    "harvester_slide_mm", "min_wheel_load_kN", "stability_margin_min", "tipped_over",
+    "boom_lifting_moment_max_kNm", "initial_rope_tension_kN", "initial_slide_mm",
+    "initial_friction_saturated",
 )
 MAX_POINTS = 100_000
 
@@ -106,6 +108,27 @@ def run_point(params: ParameterSet, plan: MotionPlan, overrides: dict[str, float
     return row
 
 
+def row_verdict(row: dict[str, Any], req: Requirements) -> Verdict:
+    """The judge's verdict on a sweep row (a failed point: "not computed")."""
+    status = row.get("status", "ok")
+    return judge(row, req, error=None if status == "ok" else str(status))
+
+
+def judged(table: pd.DataFrame, req: Requirements) -> pd.DataFrame:
+    """``table`` with the judge's columns: ``safe``, ``limiting`` (first failed criterion,
+    "none" when safe), ``failed`` (all, joined by "+") and ``wheel_lift_off``."""
+    out = table.drop(columns=[c for c in JUDGED if c in table], errors="ignore")
+    verdicts = [row_verdict(r, req) for r in out.to_dict("records")]
+    out["safe"] = [v.safe for v in verdicts]
+    out["limiting"] = [v.limiting for v in verdicts]
+    out["failed"] = ["+".join(v.failed) for v in verdicts]
+    out["wheel_lift_off"] = out["min_wheel_load_kN"] <= 0.0
+    return out
+
+
+JUDGED = ("safe", "limiting", "failed", "wheel_lift_off")
+
+
 def _key(point: dict[str, float], names: list[str]) -> tuple[float, ...]:
     return tuple(float(f"{float(point[n]):.12g}") for n in names)
 
@@ -132,12 +155,15 @@ class SweepResult:
     knees : list[dict]
         Slope above which the rope holds the machine, per combination of the other axes
         (when ``slope_percent`` is swept).
+    requirements : model.judge.Requirements
+        What the rows were judged against (``safe``, ``limiting`` columns; plot limits).
     """
 
     table: pd.DataFrame
     axes: tuple[SweepAxis, ...]
     path: Path | None
     knees: list[dict[str, float]]
+    requirements: Requirements = field(default_factory=Requirements)
 
     def plot(self):
         """Curves of max/mean/range (one axis) or heat maps (two axes)."""
@@ -150,8 +176,10 @@ def run_sweep(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan, *,
               out_dir: Path | None, dt: float = 1e-4, duration: float | None = None,
               workers: int | None = None, scheduler: str | None = None,
               progress: Callable[[int, int], None] | None = None,
-              plots: bool = True) -> SweepResult:
-    """Run the sweep (see module docstring); ``workers=1`` runs serially in-process."""
+              plots: bool = True, requirements: Requirements | None = None) -> SweepResult:
+    """Run the sweep (see module docstring); ``workers=1`` runs serially in-process.
+    Every row is judged (``requirements``, default ``Requirements()``): columns ``safe``,
+    ``limiting``, ``failed``, ``wheel_lift_off``."""
     points = sweep_points(axes)
     names = [a.name for a in axes]
     columns = [*names, *METRICS, "status", "elapsed_s"]
@@ -204,8 +232,10 @@ def run_sweep(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan, *,
     order = table[names].apply(tuple, axis=1).map({_key(p, names): i for i, p in
                                                    enumerate(points)}.get)
     table = table.assign(_o=order).sort_values("_o").drop(columns="_o").reset_index(drop=True)
+    requirements = requirements or Requirements()
+    table = judged(table, requirements)
     knees = _knees(axes, params, plan)
-    result = SweepResult(table, tuple(axes), out_dir, knees)
+    result = SweepResult(table, tuple(axes), out_dir, knees, requirements)
     if out_dir is not None:
         _atomic_write(out_dir / "sweep.csv", table.to_csv(index=False))
         if knees:

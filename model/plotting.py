@@ -8,6 +8,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from . import anchor_tree
+from .judge import Requirements
 from .simulation import SimulationResult, oscillation_ranges
 
 # The paper's four 0.05 s windows (Fig. S3-S5): boom alone, all four links, peak load,
@@ -33,9 +34,11 @@ def fig_forces(res: SimulationResult) -> Figure:
     return fig
 
 
-def fig_rope_tension(res: SimulationResult, required_rope: float = 2.0,
-                     required_anchor: float = 2.0) -> Figure:
-    """Fig. 3: rope tension with the limits the safety margins allow."""
+def fig_rope_tension(res: SimulationResult, req: Requirements | None = None) -> Figure:
+    """Fig. 3: rope tension with the limits the required margins allow (``req``, default
+    ``Requirements()``)."""
+    req = req or Requirements()
+    required_rope, required_anchor = req.rope_safety_factor, req.anchor_safety_factor
     df = res.frame()
     p = res.params
     fig = Figure(figsize=(9, 4.5), layout="constrained")
@@ -129,11 +132,12 @@ FIGURES = {
 }
 
 
-def save_figures(res: SimulationResult, folder: Path, dpi: int = 110) -> list[str]:
-    """Write every figure into ``folder``; returns the file names."""
+def save_figures(res: SimulationResult, folder: Path, req: Requirements | None = None,
+                 dpi: int = 110) -> list[str]:
+    """Write every figure into ``folder`` (limit lines from ``req``); the file names."""
     names = []
     for name, make in FIGURES.items():
-        fig = make(res)
+        fig = make(res, req) if make is fig_rope_tension else make(res)
         fig.savefig(folder / name, dpi=dpi)
         names.append(name)
     return names

@@ -358,8 +358,9 @@ class Optimum:
 def peak_limit_kN(site: Site, sin_to_stem: float = 1.0) -> tuple[float, str]:
     """Largest peak tension the margins allow [kN], and which margin sets it (the anchor's
     for a pull at the angle whose sine to the stem is ``sin_to_stem``; 1: the worst)."""
-    rope = site.params["rope_breaking_force_kN"] / site.rope_safety_factor
-    anchor = anchor_tree.capacity_kN(site.params.values) / (site.anchor_safety_factor
+    req = site.requirements
+    rope = site.params["rope_breaking_force_kN"] / req.rope_safety_factor
+    anchor = anchor_tree.capacity_kN(site.params.values) / (req.anchor_safety_factor
                                                             * sin_to_stem)
     return (rope, "rope") if rope <= anchor else (anchor, "anchor")
 
@@ -377,6 +378,7 @@ def check_statics(site: Site, ev: Evaluator) -> tuple[float, np.ndarray]:
     Returns the static rope need [kN] and the wheel loads at rest in the task's end pose
     [kN] (``end_pose_wheel_loads``).
     """
+    req = site.requirements
     need = static_need(ev.model, site.params, ev.u0) / 1e3
     floor = max(need, site.pretension_range_kN[0])
     limit, which = peak_limit_kN(site)
@@ -391,29 +393,29 @@ def check_statics(site: Site, ev: Evaluator) -> tuple[float, np.ndarray]:
             "limited_by": which,
             "best_rope_safety_factor": achievable_r,
             "best_anchor_safety_factor": achievable_a,
-            "anchor_capacity_needed_kN": site.anchor_safety_factor * floor,
-            "rope_breaking_force_needed_kN": site.rope_safety_factor * floor,
+            "anchor_capacity_needed_kN": req.anchor_safety_factor * floor,
+            "rope_breaking_force_needed_kN": req.rope_safety_factor * floor,
         }
         if which == "anchor":
-            msg = (f"anchor margin at best {achievable_a:.2f} < {site.anchor_safety_factor:g}: "
+            msg = (f"anchor margin at best {achievable_a:.2f} < {req.anchor_safety_factor:g}: "
                    f"holding the machine on this slope takes at least {floor:.1f} kN in the "
                    f"rope whatever the pre-tension or timing, so an anchor resisting at least "
-                   f"{site.anchor_safety_factor * floor:.1f} kN (this one: "
+                   f"{req.anchor_safety_factor * floor:.1f} kN (this one: "
                    f"{anchor_tree.capacity_kN(p.values):.3g} kN), or a second anchor, is "
                    "needed")
         else:
-            msg = (f"rope margin at best {achievable_r:.2f} < {site.rope_safety_factor:g}: a "
+            msg = (f"rope margin at best {achievable_r:.2f} < {req.rope_safety_factor:g}: a "
                    f"rope with a breaking force of at least "
-                   f"{site.rope_safety_factor * floor:.1f} kN is needed")
+                   f"{req.rope_safety_factor * floor:.1f} kN is needed")
         raise InfeasibleSiteError(msg, diag)
     loads = end_pose_wheel_loads(site, ev)
-    if not site.allow_wheel_lift_off and loads.min() < site.min_wheel_load_kN:
+    if not req.allow_wheel_lift_off and loads.min() < req.min_wheel_load_kN:
         k = int(np.argmin(loads))
         pose = ", ".join(f"{n} {site.links[n].end / LINK_BY_NAME[n].to_si:g} "
                          f"{LINK_BY_NAME[n].unit}" for n in LINK_NAMES)
         raise InfeasibleSiteError(
             f"in the task's end pose ({pose}) wheel {k + 1} carries {loads[k]:.1f} kN at "
-            f"rest (< {site.min_wheel_load_kN:g} kN): no timing keeps every wheel loaded; "
+            f"rest (< {req.min_wheel_load_kN:g} kN): no timing keeps every wheel loaded; "
             "accept lift-off (allow_wheel_lift_off = true) or change the task",
             {"end_pose_wheel_loads_kN": loads.tolist(), "limited_by": "wheel lift-off"})
     return need, loads
@@ -444,6 +446,7 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
     ``progress(n, measures)`` is called after each new simulation. Raises
     ``InfeasibleSiteError`` when statics alone rule the requirements out.
     """
+    req = site.requirements
     t_start = time.perf_counter()
     ev = site_evaluator(site)
     need, end_loads = check_statics(site, ev)
@@ -454,15 +457,15 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
     limit, _ = peak_limit_kN(site, sin_stem)
     z = ca.MX.sym("z", len(lay.names))
     extra_g, extra_lo, extra_hi, extra_names = _analytic_constraints(site, lay, z)
-    wheel_lo = -np.inf if site.allow_wheel_lift_off else site.min_wheel_load_kN
-    lbg = np.array([-np.inf, -site.slide_tolerance_mm, wheel_lo, *extra_lo], dtype=float)
-    ubg = np.array([limit, site.slide_tolerance_mm, np.inf, *extra_hi], dtype=float)
+    wheel_lo = -np.inf if req.allow_wheel_lift_off else req.min_wheel_load_kN
+    lbg = np.array([-np.inf, -req.slide_tolerance_mm, wheel_lo, *extra_lo], dtype=float)
+    ubg = np.array([limit, req.slide_tolerance_mm, np.inf, *extra_hi], dtype=float)
     g_names = ["peak within the margins", "slide within the tolerance",
                "every wheel loaded", *extra_names]
     # Violations are compared in units that mean the same to every requirement: the peak
     # allowed, the slide tolerance, the mean wheel load at rest, the bound (at least 1).
     wheel_mean = float(np.mean(ev.tyre_loads_kN(base_run.init.x0)))
-    scale = np.array([limit, site.slide_tolerance_mm, wheel_mean,
+    scale = np.array([limit, req.slide_tolerance_mm, wheel_mean,
                       *np.maximum(1.0, np.abs(np.where(np.isfinite(extra_hi), extra_hi,
                                                        extra_lo)))])
     incumbent = _Incumbent(ca.Function("analytic", [z], [ca.vertcat(*extra_g)]), lbg, ubg,

@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from model import anchor_tree
+from model.judge import Requirements
 from model.parameters import ParameterError, ParameterSet, parameters_from_mapping
 from trajectories import LINK_BY_NAME, LINK_NAMES, MotionPlan, load_plan
 
@@ -92,9 +93,8 @@ class Site:
         at rest the machine and the log still sway, and a hard stop just before the end
         must not hide its consequences.
     pretension_range_kN : tuple[float, float]
-    rope_safety_factor, anchor_safety_factor : float
-        Required margins [n_r], [n_at].
-    slide_tolerance_mm, min_wheel_load_kN : float
+    requirements : model.judge.Requirements
+        What the optimum must meet (the same judge as every command).
     rules : tuple[Rule, ...]
     anchor_capacity_source : str
     name : str
@@ -106,11 +106,7 @@ class Site:
     cycle_time: float
     pretension_range_kN: tuple[float, float]
     settle_time: float = 2.0
-    rope_safety_factor: float = 2.0
-    anchor_safety_factor: float = 2.0
-    slide_tolerance_mm: float = 10.0
-    min_wheel_load_kN: float = 0.5
-    allow_wheel_lift_off: bool = False
+    requirements: Requirements = field(default_factory=Requirements)
     rules: tuple[Rule, ...] = field(default_factory=tuple)
     anchor_capacity_source: str = "parameter set"
     name: str = "baseline"
@@ -281,13 +277,16 @@ def site_from_mapping(data: dict[str, Any], source: str) -> Site:
     return Site(
         params=params, links=links, baseline=baseline, cycle_time=cycle,
         pretension_range_kN=(lo, hi), settle_time=settle,
-        rope_safety_factor=_num(req.get("rope_safety_factor", 2.0), f"{source} rope_safety_factor"),
-        anchor_safety_factor=_num(req.get("anchor_safety_factor", 2.0),
-                                  f"{source} anchor_safety_factor"),
-        slide_tolerance_mm=_num(req.get("slide_tolerance_mm", 10.0),
-                                f"{source} slide_tolerance_mm"),
-        min_wheel_load_kN=_num(req.get("min_wheel_load_kN", 0.5), f"{source} min_wheel_load_kN",
-                               0.0, False),
-        allow_wheel_lift_off=lift, rules=tuple(rules), anchor_capacity_source=capacity_source,
+        requirements=Requirements(
+            rope_safety_factor=_num(req.get("rope_safety_factor", 2.0),
+                                    f"{source} rope_safety_factor"),
+            anchor_safety_factor=_num(req.get("anchor_safety_factor", 2.0),
+                                      f"{source} anchor_safety_factor"),
+            slide_tolerance_mm=_num(req.get("slide_tolerance_mm", 10.0),
+                                    f"{source} slide_tolerance_mm"),
+            min_wheel_load_kN=_num(req.get("min_wheel_load_kN", 0.5),
+                                   f"{source} min_wheel_load_kN", 0.0, False),
+            allow_wheel_lift_off=lift),
+        rules=tuple(rules), anchor_capacity_source=capacity_source,
         name=Path(source).stem if source.endswith(".toml") else source,
     )

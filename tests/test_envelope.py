@@ -9,7 +9,8 @@ from model.parameters import load_parameters
 from trajectories import load_plan
 
 OK = {"status": "ok", "rope_safety_factor_min": 5.0, "anchor_safety_factor_min": 3.0,
-      "initial_slide_mm": 0.0, "harvester_slide_mm": 2.0}
+      "initial_slide_mm": 0.0, "harvester_slide_mm": 2.0, "min_wheel_load_kN": 3.0,
+      "tipped_over": False}
 
 
 def test_limits_names_each_failing_criterion():
@@ -19,7 +20,9 @@ def test_limits_names_each_failing_criterion():
     assert limits({**OK, "anchor_safety_factor_min": 1.0, "harvester_slide_mm": -12.0},
                   req) == ["anchor", "slide"]
     assert limits({**OK, "initial_slide_mm": 9.0}, req) == ["slide"]
-    assert limits({"status": "error: x"}, req) == ["error"]
+    assert limits({**OK, "tipped_over": True, "min_wheel_load_kN": 0.0}, req) == [
+        "tip_over", "wheel_load"]
+    assert limits({"status": "error: x"}, req) == ["not computed"]
 
 
 def test_bisection_brackets_the_largest_safe_slope():
@@ -38,5 +41,5 @@ def test_envelope_command_writes_its_record(tmp_path):
     assert main(["envelope", "--config", "paper-fit", "--duration", "0.5", "--no-map",
                  "--out", str(out)]) == EXIT_OK
     rec = json.loads((out / "envelope.json").read_text())
-    assert rec["requirements"]["rope_factor"] == 2.0
+    assert rec["requirements"]["rope_safety_factor"] == 2.0
     assert 0 < rec["max_safe_slope_percent"] <= 100

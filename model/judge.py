@@ -1,0 +1,144 @@
+"""One judgement: a run's figures and the requirements in, a verdict out.
+
+Every command (simulate, sweep, envelope, optimize), every plot's limit lines and every
+table judge with this module, so the same inputs get the same answer everywhere.
+
+Criteria, in the order a verdict ranks them (a safety margin before a comfort one):
+
+* ``tip_over`` - the machine tipped over (never allowed);
+* ``rope`` - n_r,min = T_r / S_max >= [n_r] (paper eqn. 17);
+* ``anchor`` - n_at,min >= [n_at] (eqn. 18, the pull's angle to the stem);
+* ``slide`` - the distance moved along the slope, settling when parked plus the
+  operation's slide (up or down), within the tolerance;
+* ``wheel_load`` - every wheel keeps at least the minimum load, unless lift-off is
+  allowed.
+
+A run that could not be computed is never judged unsafe: its verdict is "not computed".
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
+from typing import Any
+
+CRITERIA: tuple[str, ...] = ("tip_over", "rope", "anchor", "slide", "wheel_load")
+SAFETY_CRITERIA: tuple[str, ...] = ("tip_over", "rope", "anchor")
+NOT_COMPUTED = "not computed"
+
+
+@dataclass(frozen=True)
+class Requirements:
+    """What "safe" means (one set of defaults for every command).
+
+    Attributes
+    ----------
+    rope_safety_factor : float
+        Required rope margin [n_r] (breaking force over tension).
+    anchor_safety_factor : float
+        Required anchor margin [n_at] (uprooting force over the pull across the stem).
+    slide_tolerance_mm : float
+        Largest admissible movement along the slope [mm].
+    min_wheel_load_kN : float
+        Smallest admissible load on any wheel [kN].
+    allow_wheel_lift_off : bool
+        Accept wheels leaving the ground (the tip-over criterion still holds).
+    """
+
+    rope_safety_factor: float = 2.0
+    anchor_safety_factor: float = 2.0
+    slide_tolerance_mm: float = 10.0
+    min_wheel_load_kN: float = 0.5
+    allow_wheel_lift_off: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("rope_safety_factor", "anchor_safety_factor"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ValueError(f"requirement '{name}' must be a number > 0, got {v!r}")
+        for name in ("slide_tolerance_mm", "min_wheel_load_kN"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"requirement '{name}' must be a number >= 0, got {v!r}")
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain values with their units in the names, for result files."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The judgement of one run.
+
+    ``failed`` lists the criteria not met in rank order (``CRITERIA``), ``reasons`` says
+    each in words with its numbers; ``limiting`` is the first failed criterion, "none"
+    when safe, "not computed" when the run failed numerically.
+    """
+
+    safe: bool
+    failed: tuple[str, ...]
+    reasons: tuple[str, ...]
+    requirements: Requirements
+
+    @property
+    def computed(self) -> bool:
+        return self.failed != (NOT_COMPUTED,)
+
+    @property
+    def limiting(self) -> str:
+        return self.failed[0] if self.failed else "none"
+
+    def as_dict(self) -> dict[str, Any]:
+        """The ``verdict`` block of summary.json, optimum.json and envelope.json."""
+        return {"safe": self.safe, "reasons": list(self.reasons), "limiting": self.limiting,
+                "failed": list(self.failed), "requirements": self.requirements.as_dict()}
+
+
+def moved_mm(figures: Mapping[str, Any]) -> float:
+    """Distance moved along the slope [mm]: settling when parked plus the operation's
+    slide (which may go uphill when the rope pulls harder than the slope)."""
+    return abs(float(figures.get("initial_slide_mm", 0.0))) + abs(
+        float(figures["harvester_slide_mm"]))
+
+
+def judge(figures: Mapping[str, Any], req: Requirements, error: str | None = None) -> Verdict:
+    """Judge a run from its key figures (``SimulationResult.key_figures()`` or a sweep
+    row: ``rope_safety_factor_min``, ``anchor_safety_factor_min``, ``harvester_slide_mm``,
+    ``initial_slide_mm``, ``min_wheel_load_kN``, ``tipped_over``; optionally
+    ``tip_over_description``). ``error`` (or a missing or non-finite figure) means the run
+    was not computed."""
+    needed = ("rope_safety_factor_min", "anchor_safety_factor_min", "harvester_slide_mm",
+              "min_wheel_load_kN")
+    if error is None:
+        bad = [k for k in needed
+               if k not in figures or not math.isfinite(float(figures[k]))]
+        if bad:
+            error = f"missing or non-finite {', '.join(bad)}"
+    if error is not None:
+        return Verdict(False, (NOT_COMPUTED,), (f"not computed: {error}",), req)
+    failed, reasons = [], []
+    if bool(figures.get("tipped_over", False)):
+        failed.append("tip_over")
+        reasons.append(str(figures.get("tip_over_description") or "the harvester tips over"))
+    n_r, n_at = figures["rope_safety_factor_min"], figures["anchor_safety_factor_min"]
+    if n_r < req.rope_safety_factor:
+        failed.append("rope")
+        reasons.append(f"rope margin {n_r:.2f} < {req.rope_safety_factor:g}")
+    if n_at < req.anchor_safety_factor:
+        failed.append("anchor")
+        reasons.append(f"anchor margin {n_at:.2f} < {req.anchor_safety_factor:g}")
+    moved = moved_mm(figures)
+    if moved > req.slide_tolerance_mm:
+        failed.append("slide")
+        reasons.append(f"moves {moved:.1f} mm along the slope (> {req.slide_tolerance_mm:g} mm)")
+    load = figures["min_wheel_load_kN"]
+    if not req.allow_wheel_lift_off and load < req.min_wheel_load_kN:
+        failed.append("wheel_load")
+        reasons.append("a wheel lifts off" if load <= 0 else
+                       f"a wheel unloads to {load:.3g} kN (< {req.min_wheel_load_kN:g} kN)")
+    return Verdict(not failed, tuple(failed), tuple(reasons), req)
+
+
+__all__ = ["CRITERIA", "NOT_COMPUTED", "SAFETY_CRITERIA", "Requirements", "Verdict", "judge",
+           "moved_mm"]
