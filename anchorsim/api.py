@@ -83,7 +83,8 @@ def optimize(site: str | Path | None = None, config: str | None = None, *,
              mode: str = "both", max_iter: int = 30):
     """Pre-tension and link timing with the lowest peak rope tension within the margins.
 
-    ``site`` is a site file (default: the paper's baseline site built on ``config``);
+    ``site`` is a site file (default: the paper's baseline site built on ``config``, or
+    ``config`` itself when it is a file: a config file is a site file);
     ``mode`` is ``"both"``, ``"pretension"`` or ``"timing"``. Returns an
     ``OptimizationResult`` (``.record`` as in optimum.json, ``.plan`` to export,
     ``.feasible``, ``.plot()``). Raises ``optimize.InfeasibleSiteError`` with a diagnosis
@@ -95,6 +96,8 @@ def optimize(site: str | Path | None = None, config: str | None = None, *,
 
     if mode not in ("both", "pretension", "timing"):
         raise ValueError(f"mode must be 'both', 'pretension' or 'timing', got {mode!r}")
+    if site is None and config is not None and str(config).endswith(".toml"):
+        site, config = config, None  # one language: a config file is a site file
     return optimize_and_check(load_site(site, base=config), mode, max_iter=max_iter)
 
 

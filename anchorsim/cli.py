@@ -111,8 +111,9 @@ CONFIG_OPTION = click.option(
     help="Parameter set: a built-in name or a TOML file of overrides (default: paper).",
 )
 PLAN_OPTION = click.option(
-    "--plan", "plan_name", default="paper", show_default=True, metavar="paper|idle|FILE.json",
-    help="Crane motion plan: a built-in name or a plan file.",
+    "--plan", "plan_name", default=None, metavar="paper|idle|FILE.json",
+    help="Crane motion plan: a built-in name or a plan file (default: the config file's "
+         "[task] plan, else paper).",
 )
 SLOPE_OPTION = click.option("--slope-percent", "slope", type=float, default=None, metavar="X",
                             help="Override the ground slope [%] (100 % = 45 deg).")
@@ -124,23 +125,72 @@ DURATION_OPTION = click.option(
     "--duration", type=float, default=None, metavar="SECONDS",
     help="Simulated time [s] (default: the plan's; longer keeps the crane still).")
 _REQUIREMENT_OPTIONS = (
-    click.option("--required-rope-factor", "rope_safety_factor", type=float, default=2.0,
-                 show_default=True, metavar="N",
-                 help="Required rope margin [n_r] (breaking force / tension)."),
+    click.option("--required-rope-factor", "rope_safety_factor", type=float, default=None,
+                 metavar="N", help="Required rope margin [n_r] (breaking force / tension); "
+                 "default: the config file's [requirements], else 2."),
     click.option("--required-anchor-factor", "anchor_safety_factor", type=float,
-                 default=2.0, show_default=True, metavar="N",
+                 default=None, metavar="N",
                  help="Required anchor margin [n_at] (uprooting force / pull across the "
-                      "stem)."),
-    click.option("--slide-tolerance-mm", "slide_tolerance_mm", type=float, default=10.0,
-                 show_default=True, metavar="MM",
+                      "stem); default: the file's, else 2."),
+    click.option("--slide-tolerance-mm", "slide_tolerance_mm", type=float, default=None,
+                 metavar="MM",
                  help="Largest admissible movement along the slope [mm] (settling when "
-                      "parked plus the operation's slide)."),
-    click.option("--min-wheel-load-kN", "min_wheel_load_kN", type=float, default=0.5,
-                 show_default=True, metavar="KN",
-                 help="Smallest admissible load on any wheel [kN]."),
+                      "parked plus the operation's slide); default: the file's, else 10."),
+    click.option("--min-wheel-load-kN", "min_wheel_load_kN", type=float, default=None,
+                 metavar="KN",
+                 help="Smallest admissible load on any wheel [kN]; default: the file's, "
+                      "else 0.5."),
     click.option("--allow-wheel-lift-off", "allow_wheel_lift_off", is_flag=True,
-                 help="Accept wheels leaving the ground (tipping over never is)."),
+                 default=None, help="Accept wheels leaving the ground (tipping over never "
+                 "is)."),
 )
+
+
+def _config_data(config: str | None) -> tuple[dict, Path | None]:
+    """The parsed TOML of a config or site file (empty for a built-in set)."""
+    import tomllib
+
+    if config is None or not str(config).endswith(".toml") or not Path(config).is_file():
+        return {}, None
+    try:
+        return tomllib.loads(Path(config).read_text(encoding="utf-8")), Path(config).parent
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return {}, None  # load_parameters reports it with the file's name
+
+
+def _file_requirements(config: str | None):
+    """A config file's [requirements] (one language with site files), else the defaults."""
+    from model.judge import Requirements
+    from optimize.site import site_requirements
+
+    data, _ = _config_data(config)
+    return site_requirements(data, str(config)) if data else Requirements()
+
+
+def _plan_name(plan_name: str | None, config: str | None) -> str:
+    """--plan, else the config file's [task] plan (relative to the file), else 'paper'."""
+    if plan_name is not None:
+        return plan_name
+    data, base_dir = _config_data(config)
+    name = data.get("task", {}).get("plan", "paper")
+    if isinstance(name, str) and name.endswith(".json") and base_dir is not None:
+        return str(base_dir / name)
+    return name if isinstance(name, str) else "paper"
+
+
+def _duration(duration: float | None, config: str | None) -> float | None:
+    """--duration, else a site file's task horizon (cycle plus settling time, as the
+    optimiser judges it), else None (the plan's)."""
+    if duration is not None:
+        return duration
+    data, base_dir = _config_data(config)
+    if "task" not in data:
+        return None
+    from optimize.site import task_plan
+
+    task = data["task"]
+    cycle = task.get("cycle_time_s", task_plan(data, base_dir).total_duration)
+    return float(cycle) + float(task.get("settle_time_s", 2.0))
 
 
 def requirement_options(f):
@@ -149,13 +199,16 @@ def requirement_options(f):
     import functools
 
     @functools.wraps(f)
-    def wrapper(*args, rope_safety_factor, anchor_safety_factor, slide_tolerance_mm,
-                min_wheel_load_kN, allow_wheel_lift_off, **kwargs):
-        from model.judge import Requirements
+    def wrapper(*args, **kwargs):
+        import dataclasses
 
+        given = {k: kwargs.pop(k) for k in ("rope_safety_factor", "anchor_safety_factor",
+                                             "slide_tolerance_mm", "min_wheel_load_kN",
+                                             "allow_wheel_lift_off")}
+        base = _file_requirements(kwargs.get("config"))
         try:
-            req = Requirements(rope_safety_factor, anchor_safety_factor, slide_tolerance_mm,
-                               min_wheel_load_kN, allow_wheel_lift_off)
+            req = dataclasses.replace(base, **{k: v for k, v in given.items()
+                                               if v is not None})
         except ValueError as exc:
             raise click.BadParameter(str(exc)) from None
         return f(*args, requirements=req, **kwargs)
@@ -211,7 +264,8 @@ def simulate(config: str | None, plan_name: str, slope: float | None,
     from .api import run_simulation
 
     params = _parameters(config, slope, pretension)
-    run_simulation(params, plan_name, dt=dt, duration=duration, out_dir=out_dir,
+    run_simulation(params, _plan_name(plan_name, config), dt=dt,
+                   duration=_duration(duration, config), out_dir=out_dir,
                    plots=not no_plots, csv_rate=csv_rate, requirements=requirements,
                    fail_unsafe=fail_unsafe, echo=click.echo)
 
@@ -234,7 +288,7 @@ def modes(config: str | None, plan_name: str, slope: float | None, pretension: f
     from .api import run_modes
 
     params = _parameters(config, slope, pretension)
-    click.echo(run_modes(params, plan_name, dt=dt, max_hz=max_hz))
+    click.echo(run_modes(params, _plan_name(plan_name, config), dt=dt, max_hz=max_hz))
 
 
 @cli.command(context_settings={"ignore_unknown_options": False})
@@ -277,7 +331,7 @@ def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
             f"sweep: expected pairs PARAM START:STOP:STEP, got {' '.join(axes)}")
     parsed = [parse_axis(axes[i], axes[i + 1]) for i in range(0, len(axes), 2)]
     params = _parameters(config, None, None)
-    motion = load_plan(plan_name)
+    motion = load_plan(_plan_name(plan_name, config))
     with progress_bar("sweep", "point") as progress:
         res = run_sweep(parsed, params, motion, out_dir=out_dir, dt=dt, duration=duration,
                         workers=workers, scheduler=scheduler, progress=progress,
@@ -332,7 +386,7 @@ def envelope(config: str | None, plan_name: str, slopes: str,
     if workers is not None and scheduler is not None:
         raise click.UsageError("give either --workers or --scheduler, not both")
     params = _parameters(config, None, None)
-    motion = load_plan(plan_name)
+    motion = load_plan(_plan_name(plan_name, config))
     req = requirements
     s_axis, p_axis = parse_axis("slope_percent", slopes), parse_axis("pretension_kN", pretensions)
     with tqdm(desc="largest safe slope", unit="run", disable=None) as bar:
@@ -395,7 +449,11 @@ def optimize(site_file: Path | None, config: str | None, pretension_only: bool,
     if pretension_only and timing_only:
         raise click.UsageError("give at most one of --pretension-only and --timing-only")
     mode = "pretension" if pretension_only else ("timing" if timing_only else "both")
-    site = load_site(site_file, base=config)
+    if site_file is None and config is not None and str(config).endswith(".toml"):
+        # One language: a config file is a site file (its machine, task and requirements).
+        site = load_site(config)
+    else:
+        site = load_site(site_file, base=config)
     run_optimization(site, mode, out_dir, plots=not no_plots, max_iter=max_iter,
                      echo=click.echo)
 

@@ -17,7 +17,8 @@ from optimize.evaluate import BETA_KN, NLP_DT
 from optimize.profiles import SMOOTHING_WIDTH
 from trajectories import LINKS, MotionPlan, dumps_plan, plan_to_dict, setpoints_frame
 
-from .output import atomic_output_dir, provenance, write_json
+from . import __version__
+from .output import atomic_output_dir, config_toml, provenance, write_json
 
 
 def site_inputs(site: Site) -> dict[str, Any]:
@@ -116,12 +117,22 @@ def run_optimization(site: Site, mode: str, out_dir: Path, *, plots: bool = True
     with atomic_output_dir(out_dir) as tmp:
         write_json(tmp / "optimum.json", record)
         (tmp / "plan.json").write_text(dumps_plan(opt.plan))
+        # The site's machine at the optimal pre-tension, in the config language:
+        # `anchorsim simulate --config DIR/config.toml` re-simulates the optimum.
+        (tmp / "config.toml").write_text(config_toml(
+            check.params, {"requirements": req.as_dict(),
+                           "task": {"plan": "plan.json", "cycle_time_s": site.cycle_time,
+                                    "settle_time_s": site.settle_time}},
+            f"anchorsim {__version__}: the optimum of site '{site.name}' "
+            f"(pre-tension {record['pretension_kN']:.4g} kN, peak "
+            f"{record['peak_rope_tension_kN']:.4g} kN over the cycle and settling time)"))
         setpoints_frame(opt.plan, 100.0).to_csv(tmp / "plan.csv", index=False,
                                                 float_format="%.10g")
         if plots:
             _plots(tmp, site, opt, check, base)
     echo(format_optimum(record))
-    echo(f"wrote {out_dir}/: optimum.json, plan.json, plan.csv" + (", plots" if plots else ""))
+    echo(f"wrote {out_dir}/: optimum.json, plan.json, plan.csv, config.toml"
+         + (", plots" if plots else ""))
     if not record["feasible"]:
         raise UnsafeResultError("no timing and pre-tension meets every requirement: "
                                 + "; ".join(record["diagnosis"]))
@@ -199,6 +210,9 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
                          f"{opt.extra['end_pose_min_wheel_load_kN']:.1f} kN, so the motion "
                          "must stay within that: give the task a longer cycle time, change its "
                          "end pose, or accept lift-off (allow_wheel_lift_off = true)")
+    if not verdict.safe and not diagnosis:
+        # The judge has the last word: what simulate would say of this plan.
+        diagnosis.append("the re-simulated optimum fails: " + "; ".join(verdict.reasons))
     if not opt.success and not diagnosis:
         diagnosis.append("the best point found misses a requirement inside the optimiser "
                          "(0.5 ms step): a machine limit, an ordering rule, or the slide or "

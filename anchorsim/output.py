@@ -95,3 +95,24 @@ def provenance(inputs: dict[str, Any]) -> dict[str, Any]:
         "command": " ".join(Path(sys.argv[0]).name.split() + sys.argv[1:]),
         "inputs": inputs,
     }
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(float(v))
+    return json.dumps(str(v))  # a TOML basic string
+
+
+def config_toml(params: Any, tables: dict[str, dict[str, Any]], comment: str) -> str:
+    """A config file (the one language of ``--config`` and site files) holding every
+    parameter of ``params`` by its table, then the site ``tables`` (``requirements``,
+    ``task``, ...): loading it gives back exactly these values."""
+    lines = [f"# {line}" for line in comment.splitlines()]
+    lines.append('base = "paper"  # every value below overrides it')
+    for group, values in params.as_dict().items():
+        lines += ["", f"[{group}]", *(f"{k} = {_toml_value(v)}" for k, v in values.items())]
+    for name, values in tables.items():
+        lines += ["", f"[{name}]", *(f"{k} = {_toml_value(v)}" for k, v in values.items())]
+    return "\n".join(lines) + "\n"

@@ -18,6 +18,14 @@ from __future__ import annotations
 import math
 from typing import Any
 
+# Root-plate anchorage by species (ForestGALES; MODEL.md §7): the parameters that
+# ``[anchor] species = "..."`` sets in a config or site file.
+SPECIES: dict[str, dict[str, float]] = {
+    # C_reg: middle of 112-161 N m/kg; fresh wood density; stem form factor
+    "norway_spruce": {"anchor_c_reg_N_m_kg": 136.0, "anchor_wood_density_kg_m3": 800.0,
+                      "anchor_stem_form_factor": 0.45},
+}
+
 
 def stem_mass(diameter: Any, height: Any, density: Any, form_factor: Any) -> Any:
     """Stem mass [kg]: ``rho f pi/4 D^2 H`` (form factor f on the cylinder)."""

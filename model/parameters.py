@@ -266,11 +266,20 @@ def builtin(name: str) -> ParameterSet:
     return ParameterSet(values, sources, name)
 
 
-def load_parameters(config: str | Path | None = None) -> ParameterSet:
+# Tables of a site file that are not parameters (read by ``optimize.site``): a config
+# file may hold them, and a site file is a config file (one language).
+SITE_TABLES: tuple[str, ...] = ("requirements", "optimize", "task", "links")
+
+
+def load_parameters(config: str | Path | None = None, _seen: tuple[Path, ...] = ()
+                    ) -> ParameterSet:
     """A built-in set by name, or a TOML file of overrides (``None``: ``paper``).
 
     A TOML file may name its starting set with ``base = "paper-fit"`` (default ``paper``)
-    and give any parameter either at the top level or in its table (``[rope]``, ...).
+    or a path to another such file (relative to this one), and give any parameter either
+    at the top level or in its table (``[rope]``, ...). ``[anchor] species = "..."`` sets
+    the species' root-plate parameters. Site tables (``SITE_TABLES``) are left to the
+    site layer.
     """
     if config is None:
         return builtin("paper")
@@ -288,23 +297,59 @@ def load_parameters(config: str | Path | None = None) -> ParameterSet:
         raise ParameterError(f"{path}: not valid TOML ({exc})") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ParameterError(f"{path}: cannot read ({exc})") from None
-    return parameters_from_mapping(data, source=str(path))
+    resolved = path.resolve()
+    if resolved in _seen:
+        raise ParameterError(f"{path}: 'base' files refer to each other in a loop")
+    return parameters_from_mapping(data, source=str(path), base_dir=path.parent,
+                                   _seen=(*_seen, resolved))
 
 
-def parameters_from_mapping(data: Mapping[str, Any], source: str = "overrides") -> ParameterSet:
-    """Apply a parsed TOML mapping (flat or grouped) to its ``base`` set."""
-    data = dict(data)
+def parameters_from_mapping(data: Mapping[str, Any], source: str = "overrides",
+                            base_dir: Path | None = None,
+                            _seen: tuple[Path, ...] = ()) -> ParameterSet:
+    """Apply a parsed TOML mapping (flat or grouped) to its ``base`` set (a built-in name,
+    or a file path relative to ``base_dir``)."""
+    data = {k: v for k, v in data.items() if k not in SITE_TABLES}
     base = data.pop("base", "paper")
     if not isinstance(base, str):
-        raise ParameterError(f"{source}: 'base' must be the name of a built-in set")
+        raise ParameterError(f"{source}: 'base' must be a built-in set's name or a file path")
+    if base in builtin_names():
+        start = builtin(base)
+    else:
+        base_path = Path(base) if base_dir is None else base_dir / base
+        if not base_path.exists():
+            close = difflib.get_close_matches(base, builtin_names(), n=1)
+            hint = f"; did you mean '{close[0]}'?" if close else ""
+            raise ParameterError(f"{source}: base '{base}' is neither a built-in set "
+                                 f"({', '.join(builtin_names())}) nor an existing file{hint}")
+        start = load_parameters(base_path, _seen)
+    anchor = data.get("anchor")
+    if isinstance(anchor, dict) and "species" in anchor:
+        from .anchor_tree import SPECIES
+
+        anchor = dict(anchor)
+        species = anchor.pop("species")
+        if species not in SPECIES:
+            close = difflib.get_close_matches(str(species), list(SPECIES), n=1)
+            hint = f"; did you mean '{close[0]}'?" if close else ""
+            raise ParameterError(f"{source} [anchor]: unknown species '{species}' "
+                                 f"(known: {', '.join(SPECIES)}){hint}")
+        # The species' root plate; the capacity then follows from the tree (0) unless
+        # the file gives one.
+        anchor = {**SPECIES[species], "anchor_capacity_kN": 0.0, **anchor}
+        data["anchor"] = anchor
     flat: dict[str, Any] = {}
     for key, value in data.items():
         if isinstance(value, dict):
             if key not in GROUPS:
-                close = difflib.get_close_matches(key, GROUPS, n=1)
+                close = difflib.get_close_matches(key, (*GROUPS, *SITE_TABLES), n=1)
                 hint = f"; did you mean '[{close[0]}]'?" if close else ""
+                if key == "winch":  # the former site-file dialect
+                    hint = ("; the winch's parameters are in [rope] (pretension_kN, "
+                            "winch_*), the optimiser's pre-tension range in [optimize]")
                 raise ParameterError(
-                    f"{source}: unknown table [{key}] (tables: {', '.join(GROUPS)}){hint}"
+                    f"{source}: unknown table [{key}] (parameter tables: {', '.join(GROUPS)};"
+                    f" site tables: {', '.join(SITE_TABLES)}){hint}"
                 )
             for k, v in value.items():
                 d = DEFINITION_BY_KEY.get(_known(k, f"{source} [{key}]"))
@@ -318,4 +363,4 @@ def parameters_from_mapping(data: Mapping[str, Any], source: str = "overrides") 
             flat[key] = value
     for k, v in flat.items():
         _check_value(k, v, source)
-    return builtin(base).replace(source=source, name=Path(source).stem, **flat)
+    return start.replace(source=source, name=Path(source).stem, **flat)

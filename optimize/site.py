@@ -1,25 +1,25 @@
-"""Site files: the machine, the site, the task and the requirements of one optimisation.
+"""Site files: a config file (the machine and the site, same tables and keys as
+``--config``) plus the tables of one task and what it must meet::
 
-TOML, every name carrying its unit::
-
-    base = "paper-fit"            # parameter set the machine and site start from
-    [site]                        # any model parameter, as in a --config file
+    base = "paper-fit"            # a built-in set or a config file this one builds on
+    [site]
     slope_percent = 57.7
-    [anchor]                      # either a capacity ...
-    capacity_kN = 41
-    # ... or a tree: species, diameter_m, height_m, attachment_height_m
-    [rope]                        # diameter_mm, breaking_force_kN, length_m
-    [requirements]
+    [anchor]                      # any anchor parameter, e.g. anchor_capacity_kN = 41,
+    species = "norway_spruce"     # ... or a tree: its species' root plate, and
+    anchor_tree_diameter_m = 0.4  #     anchor_tree_height_m, anchor_attachment_height_m
+    [rope]
+    pretension_kN = 10            # the baseline's, where the search starts
+    [requirements]                # model.judge.Requirements
     rope_safety_factor = 2        # [n_r]
     anchor_safety_factor = 2      # [n_at]
     slide_tolerance_mm = 10
     min_wheel_load_kN = 0.5       # every wheel keeps at least this load ...
     allow_wheel_lift_off = false  # ... unless lift-off is accepted
-    [winch]
-    pretension_kN = 10            # the baseline's, where the search starts
+    [optimize]
     pretension_min_kN = 5
     pretension_max_kN = 40
     [task]
+    plan = "paper"                # the baseline motion: a built-in plan or a plan file
     cycle_time_s = 8.5            # default: the baseline plan's duration
     settle_time_s = 2.0           # also judged: this long after the cycle (residual sway)
     [links.boom]                  # machine limits and the move, per link
@@ -29,6 +29,8 @@ TOML, every name carrying its unit::
     starts_after_end_of = "boom"  # or starts_after_start_of, with delay_s
 
 Anything not given is the paper's baseline (Tab. 1-2 through the base set and the plan).
+The same file runs in ``anchorsim simulate --config SITE.toml`` (its machine, its task's
+plan and its requirements).
 """
 
 from __future__ import annotations
@@ -45,13 +47,7 @@ from model.judge import Requirements
 from model.parameters import ParameterError, ParameterSet, parameters_from_mapping
 from trajectories import LINK_BY_NAME, LINK_NAMES, MotionPlan, load_plan
 
-# Root-plate anchorage by species (ForestGALES; MODEL.md §7): the tree's parameters that a
-# site file's ``species`` sets; the model derives stiffness and capacity from them.
-SPECIES: dict[str, dict[str, float]] = {
-    # C_reg: middle of 112-161 N m/kg; fresh wood density; stem form factor
-    "norway_spruce": {"anchor_c_reg_N_m_kg": 136.0, "anchor_wood_density_kg_m3": 800.0,
-                      "anchor_stem_form_factor": 0.45},
-}
+SPECIES = anchor_tree.SPECIES
 
 
 @dataclass(frozen=True)
@@ -112,9 +108,6 @@ class Site:
     name: str = "baseline"
 
 
-_TABLES = {"site", "anchor", "rope", "requirements", "winch", "task", "links", "base",
-           "harvester", "crane"}
-
 
 def _num(value: Any, where: str, low: float = 0.0, open_low: bool = True) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
@@ -152,6 +145,37 @@ def _species(species: str) -> dict[str, float]:
     return SPECIES[species]
 
 
+def site_requirements(data: dict[str, Any], source: str) -> Requirements:
+    """A file's ``[requirements]`` table (defaults: ``Requirements()``)."""
+    req = data.get("requirements", {})
+    _only(req, ("rope_safety_factor", "anchor_safety_factor", "slide_tolerance_mm",
+                "min_wheel_load_kN", "allow_wheel_lift_off"), f"{source} [requirements]")
+    lift = req.get("allow_wheel_lift_off", False)
+    if not isinstance(lift, bool):
+        raise ParameterError(f"{source} [requirements] allow_wheel_lift_off: true or false")
+    d = Requirements()
+    return Requirements(
+        rope_safety_factor=_num(req.get("rope_safety_factor", d.rope_safety_factor),
+                                f"{source} [requirements] rope_safety_factor"),
+        anchor_safety_factor=_num(req.get("anchor_safety_factor", d.anchor_safety_factor),
+                                  f"{source} [requirements] anchor_safety_factor"),
+        slide_tolerance_mm=_num(req.get("slide_tolerance_mm", d.slide_tolerance_mm),
+                                f"{source} [requirements] slide_tolerance_mm", 0.0, False),
+        min_wheel_load_kN=_num(req.get("min_wheel_load_kN", d.min_wheel_load_kN),
+                               f"{source} [requirements] min_wheel_load_kN", 0.0, False),
+        allow_wheel_lift_off=lift)
+
+
+def task_plan(data: dict[str, Any], base_dir: Path | None = None) -> MotionPlan:
+    """The ``[task] plan`` (a built-in plan's name or a plan file relative to
+    ``base_dir``; default the paper's Tab. 2)."""
+    name = data.get("task", {}).get("plan", "paper")
+    if not isinstance(name, str):
+        raise ParameterError("[task] plan: a built-in plan's name or a plan file's path")
+    path = Path(name) if base_dir is None else base_dir / name
+    return load_plan(str(path) if path.suffix == ".json" else name)
+
+
 def baseline_site(base: str = "paper", **requirements: Any) -> Site:
     """The paper's baseline: Tab. 1-2, margins 2 and 2, pre-tension 1-40 kN."""
     return site_from_mapping({"base": base, "requirements": requirements},
@@ -171,74 +195,28 @@ def load_site(path: str | Path | None, base: str | None = None) -> Site:
         raise ParameterError(f"{path}: not valid TOML ({exc})") from None
     if base is not None:
         data.setdefault("base", base)
-    return site_from_mapping(data, source=str(path))
+    return site_from_mapping(data, source=str(path), base_dir=path.parent)
 
 
-def site_from_mapping(data: dict[str, Any], source: str) -> Site:
-    """Validate a parsed site file."""
+def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None = None) -> Site:
+    """Validate a parsed site file (paths in it relative to ``base_dir``)."""
     data = dict(data)
-    for key in data:
-        if key not in _TABLES:
-            close = difflib.get_close_matches(key, sorted(_TABLES), n=1)
-            raise ParameterError(f"{source}: unknown table [{key}]"
-                                 + (f"; did you mean [{close[0]}]?" if close else ""))
-    model_part: dict[str, Any] = {"base": data.get("base", "paper")}
-    for table in ("site", "harvester", "crane"):
-        if table in data:
-            model_part[table] = data[table]
-    extra: dict[str, float] = {}
-    anchor = data.get("anchor", {})
-    _only(anchor, ("capacity_kN", "species", "diameter_m", "height_m", "attachment_height_m"),
-          f"{source} [anchor]")
-    capacity_source = "parameter set"
-    if "capacity_kN" in anchor:
-        if "species" in anchor:
-            raise ParameterError(f"{source} [anchor]: give capacity_kN or a tree, not both")
-        extra["anchor_capacity_kN"] = _num(anchor["capacity_kN"], f"{source} [anchor] capacity_kN")
-        capacity_source = "site file"
-    elif "species" in anchor:
-        need = ("diameter_m", "height_m", "attachment_height_m")
-        missing = [k for k in need if k not in anchor]
-        if missing:
-            raise ParameterError(f"{source} [anchor]: a tree needs {', '.join(missing)}")
-        d, h, ha = (_num(anchor[k], f"{source} [anchor] {k}") for k in need)
-        # The model derives the capacity (and the stiffness) from the tree: capacity 0.
-        extra.update(_species(anchor["species"]), anchor_capacity_kN=0.0,
-                     anchor_tree_diameter_m=d, anchor_tree_height_m=h,
-                     anchor_attachment_height_m=ha)
-        capacity_source = f"M_crit = C_reg x stem mass ({anchor['species']})"
-    rope = data.get("rope", {})
-    _only(rope, ("diameter_mm", "breaking_force_kN", "length_m"), f"{source} [rope]")
-    for k, p in (("diameter_mm", "rope_diameter_mm"), ("breaking_force_kN",
-                                                        "rope_breaking_force_kN"),
-                 ("length_m", "rope_length_m")):
-        if k in rope:
-            extra[p] = _num(rope[k], f"{source} [rope] {k}")
-    params = parameters_from_mapping(model_part, source=source)
-    if extra:
-        params = params.replace(source=source, **extra)
-
-    req = data.get("requirements", {})
-    _only(req, ("rope_safety_factor", "anchor_safety_factor", "slide_tolerance_mm",
-                "min_wheel_load_kN", "allow_wheel_lift_off"), f"{source} [requirements]")
-    lift = req.get("allow_wheel_lift_off", False)
-    if not isinstance(lift, bool):
-        raise ParameterError(f"{source} [requirements] allow_wheel_lift_off: true or false")
-    winch = data.get("winch", {})
-    _only(winch, ("pretension_kN", "pretension_min_kN", "pretension_max_kN"),
-          f"{source} [winch]")
-    if "pretension_kN" in winch:  # the baseline's pre-tension, where the search starts
-        params = params.replace(source=source, pretension_kN=_num(
-            winch["pretension_kN"], f"{source} [winch] pretension_kN"))
-    lo = _num(winch.get("pretension_min_kN", 1.0), f"{source} [winch] pretension_min_kN")
-    hi = _num(winch.get("pretension_max_kN", 40.0), f"{source} [winch] pretension_max_kN")
+    params = parameters_from_mapping(data, source=source, base_dir=base_dir)
+    capacity_source = ("root plate, M_crit = C_reg x stem mass / h_tie"
+                       if params["anchor_capacity_kN"] == 0 else "anchor_capacity_kN")
+    req = site_requirements(data, source)
+    opt = data.get("optimize", {})
+    _only(opt, ("pretension_min_kN", "pretension_max_kN"), f"{source} [optimize]")
+    lo = _num(opt.get("pretension_min_kN", 1.0), f"{source} [optimize] pretension_min_kN")
+    hi = _num(opt.get("pretension_max_kN", 40.0), f"{source} [optimize] pretension_max_kN")
     if hi <= lo or hi >= params["rope_breaking_force_kN"]:
-        raise ParameterError(f"{source} [winch]: need pretension_min_kN < pretension_max_kN < "
-                             f"the rope's breaking force ({params['rope_breaking_force_kN']:g} kN)")
+        raise ParameterError(f"{source} [optimize]: need pretension_min_kN < pretension_max_kN "
+                             f"< the rope's breaking force "
+                             f"({params['rope_breaking_force_kN']:g} kN)")
 
-    baseline = load_plan("paper")
     task = data.get("task", {})
-    _only(task, ("cycle_time_s", "settle_time_s", "rule"), f"{source} [task]")
+    _only(task, ("plan", "cycle_time_s", "settle_time_s", "rule"), f"{source} [task]")
+    baseline = task_plan(data, base_dir)
     cycle = _num(task.get("cycle_time_s", baseline.total_duration), f"{source} [task] cycle_time_s")
     settle = _num(task.get("settle_time_s", 2.0), f"{source} [task] settle_time_s", 0.0, False)
     links: dict[str, LinkLimits] = {}
@@ -277,16 +255,7 @@ def site_from_mapping(data: dict[str, Any], source: str) -> Site:
     return Site(
         params=params, links=links, baseline=baseline, cycle_time=cycle,
         pretension_range_kN=(lo, hi), settle_time=settle,
-        requirements=Requirements(
-            rope_safety_factor=_num(req.get("rope_safety_factor", 2.0),
-                                    f"{source} rope_safety_factor"),
-            anchor_safety_factor=_num(req.get("anchor_safety_factor", 2.0),
-                                      f"{source} anchor_safety_factor"),
-            slide_tolerance_mm=_num(req.get("slide_tolerance_mm", 10.0),
-                                    f"{source} slide_tolerance_mm"),
-            min_wheel_load_kN=_num(req.get("min_wheel_load_kN", 0.5),
-                                   f"{source} min_wheel_load_kN", 0.0, False),
-            allow_wheel_lift_off=lift),
+        requirements=req,
         rules=tuple(rules), anchor_capacity_source=capacity_source,
         name=Path(source).stem if source.endswith(".toml") else source,
     )

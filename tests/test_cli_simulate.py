@@ -55,7 +55,7 @@ def test_same_inputs_same_numbers(tmp_path):
         ("wheel_friction = 'high'\n", ["must be a number"]),
         ("pretension_kN = 200\n", ["below the rope's breaking force"]),
         ("this is = not toml\n", ["not valid TOML"]),
-        ("base = 'paper-fitt'\n", ["unknown parameter set 'paper-fitt'", "paper-fit"]),
+        ("base = 'paper-fitt'\n", ["base 'paper-fitt' is neither", "did you mean 'paper-fit'"]),
     ],
 )
 def test_bad_config_exits_2_with_a_clear_message(tmp_path, capsys, toml, needles):

@@ -92,9 +92,12 @@ def test_anchor_capacity_model():
 
 
 @pytest.mark.parametrize("toml,needle", [
-    ("[winch]\npretension_min_kN = 30\npretension_max_kN = 10\n", "pretension_min_kN <"),
-    ("[anchor]\ncapacity_kN = 50\nspecies = 'norway_spruce'\n", "not both"),
-    ("[anchor]\nspecies = 'norway_spruce'\n", "needs diameter_m"),
+    ("[optimize]\npretension_min_kN = 30\npretension_max_kN = 10\n", "pretension_min_kN <"),
+    ("[winch]\npretension_kN = 10\n", "the winch's parameters are in \\[rope\\]"),
+    ("[anchor]\ncapacity_kN = 50\n", "did you mean 'anchor_capacity_kN'"),
+    ("[anchor]\nspecies = 'oak'\n", "unknown species 'oak'"),
+    ("[rope]\nlength_m = 40\n", "unknown parameter 'length_m'"),
+    ("base = 'nothere.toml'\n", "neither a built-in set"),
     ("[links.bom]\nmax_speed_deg_s = 5\n", "did you mean 'boom'"),
     ("[requirements]\nrope_safety_facto = 3\n", "did you mean 'rope_safety_factor'"),
     ("[[task.rule]]\nlink = 'column'\nstarts_after_end_of = 'arm'\n", "must name links"),
@@ -128,8 +131,9 @@ SMALL_TASK = """
 base = "paper-fit"
 [site]
 slope_percent = 50
-[winch]
+[rope]
 pretension_kN = 20
+[optimize]
 pretension_min_kN = 5
 pretension_max_kN = 30
 [requirements]
@@ -162,6 +166,15 @@ def test_pretension_only_optimum_is_reproduced_by_its_exported_plan(tmp_path, ca
     assert rec["solver"]["iterations"] >= 1
     plan = json.loads((out / "plan.json").read_text())
     assert plan["links"]["boom"]["end_deg"] == pytest.approx(40.0)
+    # config.toml is the site's machine at the optimal pre-tension, in the config
+    # language, with its task: `simulate --config OUT/config.toml` gives the optimum back.
+    capsys.readouterr()
+    assert main(["simulate", "--config", str(out / "config.toml"), "--no-plots",
+                 "--out", str(tmp_path / "again")]) == 0
+    again = json.loads((tmp_path / "again" / "summary.json").read_text())
+    assert again["rope_tension_kN"]["max"] == pytest.approx(rec["peak_rope_tension_kN"],
+                                                            rel=0.01)
+    assert again["verdict"]["safe"] == rec["verdict"]["safe"]
 
 
 def test_ordering_rules_and_cycle_time_become_constraints(tmp_path):
