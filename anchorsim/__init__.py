@@ -11,8 +11,9 @@ The public Python API (the command line is a thin layer over it)::
     opt.record["pretension_kN"], opt.plot()
 
 Units: SI inside; parameter names carry their unit (``pretension_kN``, ``slope_percent``).
-The physics lives in ``model``, the crane motion in ``trajectories``, the optimiser in
-``optimize``.
+The physics lives in ``anchorsim.model``, the crane motion in ``anchorsim.trajectories``,
+the optimiser in ``anchorsim.optimize`` (folders ``model/``, ``trajectories/`` and
+``optimize/`` of the repository).
 """
 
 from importlib.metadata import PackageNotFoundError, version

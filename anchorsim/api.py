@@ -6,11 +6,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from model.judge import Requirements, judge
-from model.parameters import ParameterSet
-from model.simulation import SimulationResult
-from model.simulation import simulate as _simulate
-from trajectories import MotionPlan, load_plan, plan_to_dict
+from anchorsim.model.judge import Requirements, judge
+from anchorsim.model.parameters import ParameterSet
+from anchorsim.model.simulation import SimulationResult
+from anchorsim.model.simulation import simulate as _simulate
+from anchorsim.trajectories import MotionPlan, load_plan, plan_to_dict
 
 from .output import atomic_output_dir, progress_bar, provenance, write_json
 
@@ -42,7 +42,7 @@ def simulate(config: str | Path | ParameterSet | None = None,
         ``.time`` [s], ``.frame()`` (units in the column names), ``.summary()``,
         ``.plot()``.
     """
-    from model.parameters import load_parameters
+    from anchorsim.model.parameters import load_parameters
 
     params = config if isinstance(config, ParameterSet) else load_parameters(config)
     changes = {k: v for k, v in (("slope_percent", slope_percent),
@@ -67,7 +67,7 @@ def sweep(axes: dict[str, str | float], config: str | Path | ParameterSet | None
     by ``requirements``: ``safe``, ``limiting``; ``.knees``, ``.plot()``); with ``out_dir``
     the rows also stream to ``sweep.csv`` there (resumable).
     """
-    from model.parameters import load_parameters
+    from anchorsim.model.parameters import load_parameters
 
     from .sweeps import parse_axis, run_sweep
 
@@ -90,7 +90,7 @@ def optimize(site: str | Path | None = None, config: str | None = None, *,
     ``.feasible``, ``.plot()``). Raises ``optimize.InfeasibleSiteError`` with a diagnosis
     when statics alone rule the requirements out.
     """
-    from optimize import load_site
+    from anchorsim.optimize import load_site
 
     from .optimization import optimize_and_check
 
@@ -144,7 +144,7 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
         write_json(tmp / "summary.json", report)
         names = []
         if plots:
-            from model.plotting import save_figures
+            from anchorsim.model.plotting import save_figures
 
             names = save_figures(res, tmp, req)
     echo(format_summary(report))
@@ -189,8 +189,8 @@ def run_modes(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
     """Modal table of the linearised model and the RK4 step bound, as text."""
     import numpy as np
 
-    from model.modes import parked_modes, rk4_amplification
-    from model.simulation import compiled_integrator, parked_inputs
+    from anchorsim.model.modes import parked_modes, rk4_amplification
+    from anchorsim.model.simulation import compiled_integrator, parked_inputs
 
     plan = plan if isinstance(plan, MotionPlan) else load_plan(plan)
     model, _ = compiled_integrator()

@@ -21,8 +21,8 @@ import click
 from . import __version__
 
 if TYPE_CHECKING:
-    from model.parameters import ParameterSet
-    from trajectories import MotionPlan
+    from anchorsim.model.parameters import ParameterSet
+    from anchorsim.trajectories import MotionPlan
 
 log = logging.getLogger("anchorsim")
 
@@ -34,16 +34,16 @@ class UnsafeResultError(RuntimeError):
 
 
 def _input_error_types() -> tuple[type[BaseException], ...]:
-    from model.parameters import ParameterError
-    from model.simulation import UnstableStepError
-    from trajectories import PlanError
+    from anchorsim.model.parameters import ParameterError
+    from anchorsim.model.simulation import UnstableStepError
+    from anchorsim.trajectories import PlanError
 
     return (PlanError, ParameterError, UnstableStepError)
 
 
 def _unsafe_error_types() -> tuple[type[BaseException], ...]:
-    from model.integrate import DivergenceError
-    from model.statics import EquilibriumError
+    from anchorsim.model.integrate import DivergenceError
+    from anchorsim.model.statics import EquilibriumError
 
     return (UnsafeResultError, DivergenceError, EquilibriumError)
 
@@ -87,7 +87,7 @@ def plan(plan_name: str, rate_hz: float, out_dir: Path, no_plots: bool) -> None:
     coordinate, speed and acceleration at --rate, for a machine controller) and DIR/plan.png.
     Prints the resolved phase durations beside the paper's Tab. 2.
     """
-    from trajectories import dumps_plan, load_plan, setpoints_frame
+    from anchorsim.trajectories import dumps_plan, load_plan, setpoints_frame
 
     from .output import atomic_output_dir
 
@@ -98,7 +98,7 @@ def plan(plan_name: str, rate_hz: float, out_dir: Path, no_plots: bool) -> None:
         (tmp / "plan.json").write_text(dumps_plan(motion), encoding="utf-8")
         frame.to_csv(tmp / "plan.csv", index=False, float_format="%.10g")
         if not no_plots:
-            from trajectories.plotting import plot_plan
+            from anchorsim.trajectories.plotting import plot_plan
 
             fig = plot_plan(motion)
             fig.savefig(tmp / "plan.png", dpi=110)
@@ -160,8 +160,8 @@ def _config_data(config: str | None) -> tuple[dict, Path | None]:
 
 def _file_requirements(config: str | None):
     """A config file's [requirements] (one language with site files), else the defaults."""
-    from model.judge import Requirements
-    from optimize.site import site_requirements
+    from anchorsim.model.judge import Requirements
+    from anchorsim.optimize.site import site_requirements
 
     data, _ = _config_data(config)
     return site_requirements(data, str(config)) if data else Requirements()
@@ -186,7 +186,7 @@ def _duration(duration: float | None, config: str | None) -> float | None:
     data, base_dir = _config_data(config)
     if "task" not in data:
         return None
-    from optimize.site import task_plan
+    from anchorsim.optimize.site import task_plan
 
     task = data["task"]
     cycle = task.get("cycle_time_s", task_plan(data, base_dir).total_duration)
@@ -226,7 +226,7 @@ SCHEDULER_OPTION = click.option(
 
 def _parameters(config: str | None, slope: float | None,
                 pretension: float | None) -> ParameterSet:
-    from model.parameters import load_parameters
+    from anchorsim.model.parameters import load_parameters
 
     params = load_parameters(config)
     changes = {k: v for k, v in (("slope_percent", slope), ("pretension_kN", pretension))
@@ -318,8 +318,8 @@ def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
     the machine) is printed and written to DIR/knee.json.
     """
 
-    from model.parameters import ParameterError
-    from trajectories import load_plan
+    from anchorsim.model.parameters import ParameterError
+    from anchorsim.trajectories import load_plan
 
     from .output import progress_bar
     from .sweeps import parse_axis, run_sweep
@@ -377,7 +377,7 @@ def envelope(config: str | None, plan_name: str, slopes: str,
 
     from tqdm import tqdm
 
-    from trajectories import load_plan
+    from anchorsim.trajectories import load_plan
 
     from .envelope import boundary, envelope_map, max_safe_slope, write_envelope
     from .output import atomic_output_dir, progress_bar, provenance
@@ -442,7 +442,7 @@ def optimize(site_file: Path | None, config: str | None, pretension_only: bool,
     by `anchorsim simulate --plan`), DIR/plan.csv (controller set-points) and plots. An
     infeasible site gets a diagnosis and exit code 3.
     """
-    from optimize import load_site
+    from anchorsim.optimize import load_site
 
     from .optimization import run_optimization
 
@@ -460,7 +460,7 @@ def optimize(site_file: Path | None, config: str | None, pretension_only: bool,
 
 def format_phase_table(motion: MotionPlan) -> str:
     """Resolved phases per link, with Tab. 2's printed values beside them."""
-    from trajectories.reference import TAB2_PRINTED
+    from anchorsim.trajectories.reference import TAB2_PRINTED
 
     head = (f"{'link':<10} {'start [s]':>9} {'accel [s]':>15} {'steady [s]':>10} "
             f"{'brake [s]':>15} {'end [s]':>15} {'peak speed':>12}")

@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from model.judge import Requirements
-from model.parameters import ParameterSet
-from trajectories import MotionPlan
+from anchorsim.model.judge import Requirements
+from anchorsim.model.parameters import ParameterSet
+from anchorsim.trajectories import MotionPlan
 
 from .sweeps import SweepAxis, row_verdict, run_point, run_sweep
 

@@ -9,13 +9,13 @@ from typing import Any
 
 import numpy as np
 
-from model import anchor_tree
-from model.judge import judge
-from model.simulation import SimulationResult, simulate
-from optimize import InfeasibleSiteError, Optimum, Site, optimize_site
-from optimize.evaluate import BETA_KN, NLP_DT
-from optimize.profiles import SMOOTHING_WIDTH
-from trajectories import LINKS, MotionPlan, dumps_plan, plan_to_dict, setpoints_frame
+from anchorsim.model import anchor_tree
+from anchorsim.model.judge import judge
+from anchorsim.model.simulation import SimulationResult, simulate
+from anchorsim.optimize import InfeasibleSiteError, Optimum, Site, optimize_site
+from anchorsim.optimize.evaluate import BETA_KN, NLP_DT
+from anchorsim.optimize.profiles import SMOOTHING_WIDTH
+from anchorsim.trajectories import LINKS, MotionPlan, dumps_plan, plan_to_dict, setpoints_frame
 
 from . import __version__
 from .output import atomic_output_dir, config_toml, provenance, write_json

@@ -24,9 +24,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from model.judge import Requirements, Verdict, judge
-from model.parameters import DEFINITION_BY_KEY, ParameterError, ParameterSet, _known
-from trajectories import MotionPlan, plan_to_dict
+from anchorsim.model.judge import Requirements, Verdict, judge
+from anchorsim.model.parameters import DEFINITION_BY_KEY, ParameterError, ParameterSet, _known
+from anchorsim.trajectories import MotionPlan, plan_to_dict
 
 METRICS: tuple[str, ...] = (
     "rope_tension_min_kN", "rope_tension_max_kN", "rope_tension_mean_kN",
@@ -92,7 +92,7 @@ def sweep_points(axes: Iterable[SweepAxis]) -> list[dict[str, float]]:
 def run_point(params: ParameterSet, plan: MotionPlan, overrides: dict[str, float],
               dt: float, duration: float | None) -> dict[str, Any]:
     """Simulate one point; returns its row (inputs, metrics, status). Never raises."""
-    from model.simulation import simulate
+    from anchorsim.model.simulation import simulate
 
     t0 = time.perf_counter()
     row: dict[str, Any] = dict(overrides)
@@ -255,7 +255,7 @@ def _run_dask(todo: list[dict[str, float]], params: ParameterSet, plan: MotionPl
 
     from dask.distributed import Client, LocalCluster, as_completed
 
-    from model.simulation import compiled_integrator
+    from anchorsim.model.simulation import compiled_integrator
 
     logging.getLogger("distributed").setLevel(logging.WARNING)
     compiled_integrator()  # compile once here: the workers load it from the disk cache
@@ -286,8 +286,8 @@ def _knees(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan) -> lis
     combos = sweep_points(others) if others else [{}]
     if len(combos) > 50:
         return []
-    from model.simulation import compiled_integrator, parked_inputs
-    from model.statics import knee_slope
+    from anchorsim.model.simulation import compiled_integrator, parked_inputs
+    from anchorsim.model.statics import knee_slope
 
     model, _ = compiled_integrator()
     u0 = parked_inputs(plan)

@@ -14,16 +14,11 @@ from __future__ import annotations
 import resource
 import sys
 import time
-from pathlib import Path
 
-# This file is called optimize.py: keep its folder off the path so that `import optimize`
-# finds the package, not this script.
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).parent.resolve()]
-
-from optimize import InfeasibleSiteError, baseline_site, optimize_site  # noqa: E402
-from optimize.evaluate import opt_integrator  # noqa: E402
-from optimize.nlp import layout, site_evaluator  # noqa: E402
-from optimize.site import Site  # noqa: E402
+from anchorsim.optimize import InfeasibleSiteError, baseline_site, optimize_site
+from anchorsim.optimize.evaluate import opt_integrator
+from anchorsim.optimize.nlp import layout, site_evaluator
+from anchorsim.optimize.site import Site
 
 
 def reference_costs(site: Site) -> tuple[float, float]:

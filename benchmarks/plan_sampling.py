@@ -10,8 +10,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from trajectories import LINK_NAMES, load_plan
-from trajectories.profile import _ruckig_trajectory
+from anchorsim.trajectories import LINK_NAMES, load_plan
+from anchorsim.trajectories.profile import _ruckig_trajectory
 
 
 def main() -> None:

@@ -41,13 +41,13 @@ def timed(fn, repeat: int = 1) -> float:
 
 def main() -> None:
     os.environ["ANCHORSIM_CACHE"] = tempfile.mkdtemp(prefix="anchorsim-bench-")
-    from model import simulation
-    from model.compiled import compile_function
-    from model.integrate import integrate
-    from model.parameters import load_parameters
-    from model.rk import rk_step
-    from model.statics import initial_state
-    from trajectories import load_plan
+    from anchorsim.model import simulation
+    from anchorsim.model.compiled import compile_function
+    from anchorsim.model.integrate import integrate
+    from anchorsim.model.parameters import load_parameters
+    from anchorsim.model.rk import rk_step
+    from anchorsim.model.statics import initial_state
+    from anchorsim.trajectories import load_plan
 
     t0 = time.perf_counter()
     model, integ = simulation.compiled_integrator()
@@ -160,7 +160,7 @@ int main(void) {{
 def _first_block_in_new_process() -> float:
     code = (
         "import time, sys; t0 = time.perf_counter()\n"
-        "from model.simulation import simulate\n"
+        "from anchorsim.model.simulation import simulate\n"
         "class Stop(Exception): pass\n"
         "def p(done, total):\n"
         "    print(time.perf_counter() - t0 + float(sys.argv[1])); raise Stop\n"
@@ -199,8 +199,8 @@ def _solve_ivp(model, init, k, inputs, X_ref):
     n = round(t_end / DT)
     # Equal accuracy as in CASADI_NOTES.md: RK45 may not step further than our fixed step
     # (max_step = dt), with tight tolerances; both errors against RK4 at dt / 4.
-    from model.integrate import integrate
-    from model.simulation import compiled_integrator
+    from anchorsim.model.integrate import integrate
+    from anchorsim.model.simulation import compiled_integrator
 
     _, integ = compiled_integrator()
     ref, _ = integrate(integ, init.x0, inputs, k, DT / 4, 4 * n)

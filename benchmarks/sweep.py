@@ -12,11 +12,11 @@ import time
 
 import numpy as np
 
+from anchorsim.model.parameters import load_parameters
+from anchorsim.model.simulation import compiled_integrator, plan_inputs
+from anchorsim.model.statics import initial_state
 from anchorsim.sweeps import parse_axis, run_point, run_sweep
-from model.parameters import load_parameters
-from model.simulation import compiled_integrator, plan_inputs
-from model.statics import initial_state
-from trajectories import load_plan
+from anchorsim.trajectories import load_plan
 
 DT = 1e-4
 

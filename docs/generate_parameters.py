@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from model.parameters import DEFINITIONS, GROUPS, builtin, builtin_names
+from anchorsim.model.parameters import DEFINITIONS, GROUPS, builtin, builtin_names
 
 
 def render() -> str:

@@ -11,12 +11,12 @@ from pathlib import Path
 import numpy as np
 
 from anchorsim import __version__
-from model.harvester import G
-from model.modes import parked_modes, rk4_step_bound
-from model.parameters import load_parameters
-from model.plotting import fig_rope_tension
-from model.simulation import compiled_integrator, parked_inputs, simulate
-from trajectories import load_plan
+from anchorsim.model.harvester import G
+from anchorsim.model.modes import parked_modes, rk4_step_bound
+from anchorsim.model.parameters import load_parameters
+from anchorsim.model.plotting import fig_rope_tension
+from anchorsim.model.simulation import compiled_integrator, parked_inputs, simulate
+from anchorsim.trajectories import load_plan
 
 DOCS = Path(__file__).parent
 SETS = ("paper", "paper-fit")
@@ -38,8 +38,8 @@ def fig4_section(img: Path) -> list[str]:
     """Fig. 4: rope tension against slope for both sets, the knee, the boom moment."""
     import matplotlib.pyplot as plt
 
+    from anchorsim.model.reference import FIG4
     from anchorsim.sweeps import parse_axis, run_sweep
-    from model.reference import FIG4
 
     plan = load_plan("paper")
     axis = parse_axis("slope_percent", "50:100:5")
@@ -161,7 +161,7 @@ SENSITIVITY = (  # (parameter, values): the reconstructed values the side stabil
 def end_pose_stability(name_or_params, plan) -> float:
     """Static side-stability use in the plan's end pose: M_overturning / M_restoring
     = 1 - stability_margin of the machine at rest there."""
-    from model.statics import initial_state
+    from anchorsim.model.statics import initial_state
 
     model, _ = compiled_integrator()
     params = (load_parameters(name_or_params) if isinstance(name_or_params, str)
@@ -291,8 +291,9 @@ def main() -> None:
         "",
         "With Tab. 1 as printed (`paper`, mu = 0.4) statics alone put ~30 kN in the rope, "
         "above Tab. 3's whole range: no dynamics can give 13.2-19.5 kN with these inputs. "
-        "The `paper-fit` set (mu fitted to Fig. 4 by `python -m model.fit_friction`) sits "
-        "just above the knee at 30 deg, so its static need is close to the pre-tension.",
+        "The `paper-fit` set (mu fitted to Fig. 4 by "
+        "`python -m anchorsim.model.fit_friction`) sits just above the knee at 30 deg, so "
+        "its static need is close to the pre-tension.",
         "",
         "## 2. Tab. 3 (30 deg, whole operation)",
         "",

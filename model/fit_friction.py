@@ -7,7 +7,7 @@ rope tension needed with every wheel at its friction limit equals the pre-tensio
 at 100 % the mean dynamic tension is close to that static need. The fit minimises the
 sum of the squared relative misfits of the two.
 
-Run: ``python -m model.fit_friction`` (prints the table and the fitted value).
+Run: ``python -m anchorsim.model.fit_friction`` (prints the table and the fitted value).
 """
 
 from __future__ import annotations

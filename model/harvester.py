@@ -29,8 +29,8 @@ from functools import cache
 
 import casadi as ca
 
-from trajectories import CraneGeometry
-from trajectories.kinematics import head_position
+from anchorsim.trajectories import CraneGeometry
+from anchorsim.trajectories.kinematics import head_position
 
 from . import anchor_tree
 from .coordinates import INDEX, NQ, NZ

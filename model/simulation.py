@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from trajectories import LINKS, MotionPlan, load_plan
+from anchorsim.trajectories import LINKS, MotionPlan, load_plan
 
 from .coordinates import COORDINATES, INDEX
 from .harvester import HarvesterModel, build_model

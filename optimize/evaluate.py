@@ -19,13 +19,19 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
-from model.coordinates import INDEX
-from model.harvester import INTERNAL_KEYS, HarvesterModel
-from model.integrate import Drive, Integrator, build_integrator, integrate, integrate_adjoint
-from model.parameters import KEYS, ParameterSet
-from model.simulation import compiled_integrator
-from model.statics import InitialState, initial_state
-from trajectories import LINK_NAMES
+from anchorsim.model.coordinates import INDEX
+from anchorsim.model.harvester import INTERNAL_KEYS, HarvesterModel
+from anchorsim.model.integrate import (
+    Drive,
+    Integrator,
+    build_integrator,
+    integrate,
+    integrate_adjoint,
+)
+from anchorsim.model.parameters import KEYS, ParameterSet
+from anchorsim.model.simulation import compiled_integrator
+from anchorsim.model.statics import InitialState, initial_state
+from anchorsim.trajectories import LINK_NAMES
 
 from .profiles import SMOOTHING_WIDTH, link_motion_expr
 

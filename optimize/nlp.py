@@ -22,10 +22,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from model import anchor_tree
-from model.simulation import parked_inputs
-from model.statics import static_need
-from trajectories import LINK_BY_NAME, LINK_NAMES, LinkMotion, MotionPlan
+from anchorsim.model import anchor_tree
+from anchorsim.model.simulation import parked_inputs
+from anchorsim.model.statics import static_need
+from anchorsim.trajectories import LINK_BY_NAME, LINK_NAMES, LinkMotion, MotionPlan
 
 from .evaluate import Candidate, Evaluator, Run
 from .profiles import trapezoid
@@ -428,7 +428,7 @@ def end_pose_wheel_loads(site: Site, ev: Evaluator) -> np.ndarray:
 
 def _static_wheel_loads(ev: Evaluator, u: np.ndarray) -> np.ndarray:
     """Wheel loads [kN] of the machine at rest in pose ``u`` (no slip)."""
-    from model.statics import initial_state
+    from anchorsim.model.statics import initial_state
 
     # Friction high enough that nothing slips: only the normal loads matter here.
     p = ev.params.replace(wheel_friction=2.0)

@@ -42,10 +42,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from model import anchor_tree
-from model.judge import Requirements
-from model.parameters import ParameterError, ParameterSet, parameters_from_mapping
-from trajectories import LINK_BY_NAME, LINK_NAMES, MotionPlan, load_plan
+from anchorsim.model import anchor_tree
+from anchorsim.model.judge import Requirements
+from anchorsim.model.parameters import ParameterError, ParameterSet, parameters_from_mapping
+from anchorsim.trajectories import LINK_BY_NAME, LINK_NAMES, MotionPlan, load_plan
 
 SPECIES = anchor_tree.SPECIES
 

@@ -6,14 +6,14 @@ import math
 import numpy as np
 import pytest
 
-from model.anchor_tree import properties
-from model.coordinates import INDEX
-from model.harvester import G
-from model.modes import parked_modes
-from model.parameters import load_parameters
-from model.simulation import compiled_integrator, parked_inputs
-from model.statics import initial_state
-from trajectories import load_plan
+from anchorsim.model.anchor_tree import properties
+from anchorsim.model.coordinates import INDEX
+from anchorsim.model.harvester import G
+from anchorsim.model.modes import parked_modes
+from anchorsim.model.parameters import load_parameters
+from anchorsim.model.simulation import compiled_integrator, parked_inputs
+from anchorsim.model.statics import initial_state
+from anchorsim.trajectories import load_plan
 
 U0 = parked_inputs(load_plan("idle"))
 
@@ -107,7 +107,7 @@ def test_tree_lean_balances_the_pull_moment():
 def test_the_lean_stays_small_where_its_kinematics_are_linearised():
     """harvester.py moves the stem's points linearly in the lean: the baseline's largest
     lean is the pull's moment over the plate's stiffness, under 1 deg."""
-    from model.simulation import simulate
+    from anchorsim.model.simulation import simulate
 
     res = simulate("paper-fit", "paper")
     lean = np.abs(res.output("anchor_lean_rad")).max()

@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 
 from anchorsim.cli import EXIT_INPUT, EXIT_OK, main
-from trajectories import load_plan, read_plan_file
+from anchorsim.trajectories import load_plan, read_plan_file
 
 
 def test_plan_writes_json_csv_png(tmp_path, capsys):

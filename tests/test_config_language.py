@@ -6,8 +6,8 @@ from pathlib import Path
 import pytest
 
 from anchorsim.cli import EXIT_OK, main
-from model.parameters import ParameterError, load_parameters
-from optimize import load_site
+from anchorsim.model.parameters import ParameterError, load_parameters
+from anchorsim.optimize import load_site
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 

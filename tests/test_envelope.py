@@ -4,9 +4,9 @@ import json
 
 from anchorsim.cli import EXIT_OK, main
 from anchorsim.envelope import Requirements, limits, max_safe_slope
+from anchorsim.model.parameters import load_parameters
 from anchorsim.sweeps import run_point
-from model.parameters import load_parameters
-from trajectories import load_plan
+from anchorsim.trajectories import load_plan
 
 OK = {"status": "ok", "rope_safety_factor_min": 5.0, "anchor_safety_factor_min": 3.0,
       "initial_slide_mm": 0.0, "harvester_slide_mm": 2.0, "min_wheel_load_kN": 3.0,

@@ -4,8 +4,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from model.integrate import Drive, build_integrator, integrate, integrate_adjoint
-from model.lagrange import MechanicalSystem, assemble
+from anchorsim.model.integrate import Drive, build_integrator, integrate, integrate_adjoint
+from anchorsim.model.lagrange import MechanicalSystem, assemble
 
 EMPTY = ca.SX(0, 1)
 P = np.array([2.0, 50.0])  # mass [kg], stiffness [N/m]
@@ -89,9 +89,9 @@ def test_the_adjoint_sweep_matches_finite_differences(integrators):
 def test_stage_inputs_sample_each_distinct_stage_time_once():
     """RK4's last stage is the next step's first: the inputs at every stage time are the
     inputs at the distinct times, laid out as the block wants them."""
-    from model.integrate import stage_inputs, stage_times
-    from model.simulation import compiled_integrator, plan_inputs
-    from trajectories import load_plan
+    from anchorsim.model.integrate import stage_inputs, stage_times
+    from anchorsim.model.simulation import compiled_integrator, plan_inputs
+    from anchorsim.trajectories import load_plan
 
     _, integ = compiled_integrator()
     inputs = plan_inputs(load_plan("paper"))

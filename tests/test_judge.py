@@ -6,7 +6,7 @@ import math
 import pytest
 
 from anchorsim.cli import EXIT_OK, EXIT_UNSAFE, main
-from model.judge import CRITERIA, Requirements, judge
+from anchorsim.model.judge import CRITERIA, Requirements, judge
 
 GOOD = {"rope_safety_factor_min": 5.0, "anchor_safety_factor_min": 3.0,
         "initial_slide_mm": 1.0, "harvester_slide_mm": -2.0, "min_wheel_load_kN": 3.0,

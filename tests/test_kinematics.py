@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from trajectories import CraneGeometry, head_kinematics, load_plan
+from anchorsim.trajectories import CraneGeometry, head_kinematics, load_plan
 
 
 def test_straight_crane_along_x():

@@ -6,8 +6,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from model.lagrange import MechanicalSystem, assemble
-from model.rk import RK4, rk_step
+from anchorsim.model.lagrange import MechanicalSystem, assemble
+from anchorsim.model.rk import RK4, rk_step
 
 EMPTY = ca.SX(0, 1)
 

@@ -6,17 +6,17 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from model.coordinates import INDEX, NQ
-from model.elements import MassPoint, OneSidedSpring, collect, one_sided_force
-from model.harvester import G
-from model.integrate import integrate
-from model.lagrange import MechanicalSystem, assemble
-from model.modes import modal_analysis
-from model.parameters import load_parameters
-from model.simulation import compiled_integrator, plan_inputs, simulate
-from model.statics import initial_state
-from trajectories import load_plan
-from trajectories.planfile import plan_from_dict, plan_to_dict
+from anchorsim.model.coordinates import INDEX, NQ
+from anchorsim.model.elements import MassPoint, OneSidedSpring, collect, one_sided_force
+from anchorsim.model.harvester import G
+from anchorsim.model.integrate import integrate
+from anchorsim.model.lagrange import MechanicalSystem, assemble
+from anchorsim.model.modes import modal_analysis
+from anchorsim.model.parameters import load_parameters
+from anchorsim.model.simulation import compiled_integrator, plan_inputs, simulate
+from anchorsim.model.statics import initial_state
+from anchorsim.trajectories import load_plan
+from anchorsim.trajectories.planfile import plan_from_dict, plan_to_dict
 
 IDLE = plan_inputs(load_plan("idle"))
 U0 = IDLE(np.array([0.0]))[0]
@@ -251,9 +251,9 @@ def test_halving_the_step_does_not_change_the_baseline():
 
 
 def test_paper_fit_friction_is_the_fit_to_fig4():
-    from model.fit_friction import misfit
-    from model.parameter_sets.paper_fit import FITTED_WHEEL_FRICTION
-    from model.parameters import builtin
+    from anchorsim.model.fit_friction import misfit
+    from anchorsim.model.parameter_sets.paper_fit import FITTED_WHEEL_FRICTION
+    from anchorsim.model.parameters import builtin
 
     paper = builtin("paper")
     best = misfit(paper, FITTED_WHEEL_FRICTION)[0]
@@ -271,7 +271,7 @@ def test_virtual_machine_fallback_gives_the_compiled_numbers():
 
 
 def test_a_diverging_run_stops_and_names_the_time():
-    from model.integrate import DivergenceError
+    from anchorsim.model.integrate import DivergenceError
 
     model, integ = model_and_integrator()
     params = load_parameters("paper-fit")

@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from model.coordinates import INDEX, NQ
-from model.harvester import G, body_rotation
-from model.modes import parked_modes
-from model.parameters import load_parameters
-from model.simulation import compiled_integrator, parked_inputs, simulate
-from model.statics import initial_state
-from trajectories import load_plan
-from trajectories.planfile import plan_from_dict, plan_to_dict
+from anchorsim.model.coordinates import INDEX, NQ
+from anchorsim.model.harvester import G, body_rotation
+from anchorsim.model.modes import parked_modes
+from anchorsim.model.parameters import load_parameters
+from anchorsim.model.simulation import compiled_integrator, parked_inputs, simulate
+from anchorsim.model.statics import initial_state
+from anchorsim.trajectories import load_plan
+from anchorsim.trajectories.planfile import plan_from_dict, plan_to_dict
 
 MACHINE = ("body", "wheel", "manipulator", "head", "winch")  # mass points of the machine
 
@@ -230,7 +230,7 @@ def test_slewing_crane_carries_the_inertia_of_its_links_not_of_a_point():
     made negligible): w^2/2 times the links' inertia about the column axis, summed by
     quadrature along each rod (uniform rods of the reconstructed mass split) - about 1.6x
     what a point mass at the crane's c.g. would carry."""
-    from model.harvester import LINK_MASS_FRACTIONS
+    from anchorsim.model.harvester import LINK_MASS_FRACTIONS
 
     model, _ = compiled_integrator()
     p = load_parameters("paper-fit").replace(head_mass_kg=1e-6, log_density_kg_m3=1e-6)
@@ -270,7 +270,7 @@ def test_body_axes_springs_written_out_equal_the_ad_of_their_energy_and_dissipat
     (large) rotations and velocities."""
     import casadi as ca
 
-    from model.harvester import body_axes_spring, body_rate_matrix
+    from anchorsim.model.harvester import body_axes_spring, body_rate_matrix
 
     q, qd = ca.SX.sym("q", 9), ca.SX.sym("qd", 9)
     c, ang, p = q[0:3], q[3:6], q[6:9]
@@ -313,7 +313,7 @@ def test_the_last_links_angular_velocity_turns_its_direction():
     """The prescribed angular velocity of the crane's last link (body axes; it drives the
     slewing rotor and the swing damper) is the rate at which the link's direction turns:
     d/dt (handle direction) = w x (handle direction), slew and luffing together."""
-    from model.harvester import NPOINTS, build_model
+    from anchorsim.model.harvester import NPOINTS, build_model
 
     model = build_model()
     p = load_parameters("paper-fit")

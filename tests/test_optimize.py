@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from anchorsim.cli import EXIT_UNSAFE, main
-from model.anchor_tree import capacity_kN
-from model.parameters import ParameterError
-from model.simulation import parked_inputs
-from optimize import anchor_capacity_kN, baseline_site, export_plan, load_site
-from optimize.evaluate import Candidate, Evaluator
-from optimize.profiles import trapezoid, trapezoid_samples
-from trajectories import LINK_NAMES, LinkMotion, compute_profile
+from anchorsim.model.anchor_tree import capacity_kN
+from anchorsim.model.parameters import ParameterError
+from anchorsim.model.simulation import parked_inputs
+from anchorsim.optimize import anchor_capacity_kN, baseline_site, export_plan, load_site
+from anchorsim.optimize.evaluate import Candidate, Evaluator
+from anchorsim.optimize.profiles import trapezoid, trapezoid_samples
+from anchorsim.trajectories import LINK_NAMES, LinkMotion, compute_profile
 
 DEG = math.pi / 180
 
@@ -180,7 +180,7 @@ def test_pretension_only_optimum_is_reproduced_by_its_exported_plan(tmp_path, ca
 def test_ordering_rules_and_cycle_time_become_constraints(tmp_path):
     import casadi as ca
 
-    from optimize.nlp import _analytic_constraints, layout
+    from anchorsim.optimize.nlp import _analytic_constraints, layout
 
     p = tmp_path / "site.toml"
     p.write_text("base = 'paper-fit'\n[task]\ncycle_time_s = 9\n[[task.rule]]\n"
@@ -217,7 +217,7 @@ def test_the_example_site_file_loads():
 
 
 def test_limits_from_phases_and_their_jacobian():
-    from optimize.nlp import _limits_jacobian, limits_from_phases
+    from anchorsim.optimize.nlp import _limits_jacobian, limits_from_phases
 
     d, ph = 0.9, np.array([1.2, 0.7, 0.4])
     v, a, b = limits_from_phases(d, *ph)
@@ -236,7 +236,7 @@ def test_the_incumbent_prefers_feasible_then_the_lowest_peak():
     """IPOPT returns its last iterate; the answer is the best point seen."""
     import casadi as ca
 
-    from optimize.nlp import _Incumbent, violation
+    from anchorsim.optimize.nlp import _Incumbent, violation
 
     z = ca.MX.sym("z", 1)
     inc = _Incumbent(ca.Function("a", [z], [z]), np.array([-np.inf, -10, 0.5, 0.0]),

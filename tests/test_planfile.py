@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from trajectories import (
+from anchorsim.trajectories import (
     PlanError,
     dumps_plan,
     load_plan,

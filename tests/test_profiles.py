@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from trajectories import LinkMotion, compute_profile, load_plan
-from trajectories.profile import ruckig_at_time
+from anchorsim.trajectories import LinkMotion, compute_profile, load_plan
+from anchorsim.trajectories.profile import ruckig_at_time
 
 DEG = math.pi / 180
 

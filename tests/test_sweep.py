@@ -5,11 +5,11 @@ import json
 import pandas as pd
 import pytest
 
-import model.simulation
+import anchorsim.model.simulation as model_simulation
 from anchorsim import sweeps as sw
 from anchorsim.cli import EXIT_INPUT, EXIT_OK, main
-from model.parameters import ParameterError, load_parameters
-from trajectories import load_plan
+from anchorsim.model.parameters import ParameterError, load_parameters
+from anchorsim.trajectories import load_plan
 
 
 def test_axis_parsing_includes_the_stop_value():
@@ -35,7 +35,7 @@ def test_cartesian_product():
     assert len(pts) == 6 and pts[1] == {"slope_percent": 50.0, "pretension_kN": 20.0}
 
 
-REAL_SIMULATE = model.simulation.simulate
+REAL_SIMULATE = model_simulation.simulate
 
 
 def _tiny(tmp_path, monkeypatch, calls, fail_at=None):
@@ -45,7 +45,7 @@ def _tiny(tmp_path, monkeypatch, calls, fail_at=None):
             raise RuntimeError("boom")
         return REAL_SIMULATE(params, plan, **kw)
 
-    monkeypatch.setattr(model.simulation, "simulate", counting)
+    monkeypatch.setattr(model_simulation, "simulate", counting)
     axes = [sw.parse_axis("slope_percent", "40:60:10")]
     return sw.run_sweep(axes, load_parameters("paper-fit"), load_plan("paper"),
                         out_dir=tmp_path, duration=0.3, workers=1, plots=False)

@@ -2,13 +2,13 @@
 
 Tab. 1's mu = 0.4 cannot give Tab. 3's tensions under plain statics (MODEL.md §9); the
 paper's Fig. 4 (knee at ~55 %, mean 65 kN at 100 %) is consistent with an effective mu
-near 0.5. The value below is printed by ``python -m model.fit_friction``, which fits it
+near 0.5. The value below is printed by ``python -m anchorsim.model.fit_friction``, which fits it
 by least squares on the static rope tension of this model against those two points.
 """
 
 from . import paper
 
-FITTED_WHEEL_FRICTION = 0.513  # printed by `python -m model.fit_friction`
+FITTED_WHEEL_FRICTION = 0.513  # printed by `python -m anchorsim.model.fit_friction`
 
 
 def values() -> tuple[dict[str, float], dict[str, str]]:
