@@ -8,7 +8,7 @@ from typing import Any
 
 from anchorsim.model.judge import Requirements, judge
 from anchorsim.model.parameters import ParameterSet
-from anchorsim.model.simulation import SimulationResult
+from anchorsim.model.simulation import DEFAULT_DT, SimulationResult
 from anchorsim.model.simulation import simulate as _simulate
 from anchorsim.trajectories import MotionPlan, load_plan, plan_to_dict
 
@@ -17,7 +17,7 @@ from .output import atomic_output_dir, progress_bar, provenance, write_json
 
 def simulate(config: str | Path | ParameterSet | None = None,
              plan: str | Path | MotionPlan = "paper", *, slope_percent: float | None = None,
-             pretension_kN: float | None = None, dt: float = 1e-4,
+             pretension_kN: float | None = None, dt: float = DEFAULT_DT,
              duration: float | None = None, **overrides: float) -> SimulationResult:
     """Simulate one crane operation.
 
@@ -56,7 +56,7 @@ def simulate(config: str | Path | ParameterSet | None = None,
 
 def sweep(axes: dict[str, str | float], config: str | Path | ParameterSet | None = None,
           plan: str | Path | MotionPlan = "paper", *, workers: int | None = 1,
-          scheduler: str | None = None, out_dir: str | Path | None = None, dt: float = 1e-4,
+          scheduler: str | None = None, out_dir: str | Path | None = None, dt: float = DEFAULT_DT,
           duration: float | None = None, requirements: Requirements | None = None):
     """Simulate every combination of parameter values.
 
@@ -129,7 +129,7 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
                    fail_unsafe: bool = False,
                    echo: Callable[[str], None] = print) -> SimulationResult:
     """Simulate, write the result folder atomically and print the key figures."""
-    from .cli import UnsafeResultError
+    from .errors import UnsafeResultError
 
     req = requirements or Requirements()
     plan = plan if isinstance(plan, MotionPlan) else load_plan(plan)

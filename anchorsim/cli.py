@@ -18,7 +18,17 @@ from typing import TYPE_CHECKING
 
 import click
 
+from anchorsim.model.simulation import DEFAULT_DT
+
 from . import __version__
+from .errors import (
+    EXIT_INPUT,
+    EXIT_INTERNAL,
+    EXIT_OK,
+    EXIT_UNSAFE,
+    input_error_types,
+    unsafe_error_types,
+)
 
 if TYPE_CHECKING:
     from anchorsim.model.parameters import ParameterSet
@@ -26,26 +36,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("anchorsim")
 
-EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_UNSAFE = 0, 1, 2, 3
-
-
-class UnsafeResultError(RuntimeError):
-    """A run finished but its result is infeasible or unsafe (exit code 3)."""
-
-
-def _input_error_types() -> tuple[type[BaseException], ...]:
-    from anchorsim.model.parameters import ParameterError
-    from anchorsim.model.simulation import UnstableStepError
-    from anchorsim.trajectories import PlanError
-
-    return (PlanError, ParameterError, UnstableStepError)
-
-
-def _unsafe_error_types() -> tuple[type[BaseException], ...]:
-    from anchorsim.model.integrate import DivergenceError
-    from anchorsim.model.statics import EquilibriumError
-
-    return (UnsafeResultError, DivergenceError, EquilibriumError)
+_input_error_types, _unsafe_error_types = input_error_types, unsafe_error_types
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -61,8 +52,7 @@ def cli(ctx: click.Context, verbose: int, quiet: bool, debug: bool) -> None:
     # Our own loggers at the chosen level; libraries (Dask's are chatty) at warnings.
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s: %(message)s",
                         stream=sys.stderr)
-    for name in ("anchorsim", "model", "trajectories", "optimize"):
-        logging.getLogger(name).setLevel(level)
+    logging.getLogger("anchorsim").setLevel(level)  # and anchorsim.model, ... below it
     ctx.obj = {"debug": debug}
 
 
@@ -119,7 +109,7 @@ SLOPE_OPTION = click.option("--slope-percent", "slope", type=float, default=None
                             help="Override the ground slope [%] (100 % = 45 deg).")
 PRETENSION_OPTION = click.option("--pretension-kN", "pretension", type=float, default=None,
                                  metavar="X", help="Override the rope pre-tension S_r0 [kN].")
-DT_OPTION = click.option("--dt", type=float, default=1e-4, show_default=True,
+DT_OPTION = click.option("--dt", type=float, default=DEFAULT_DT, show_default=True,
                          metavar="SECONDS", help="Fixed RK4 time step [s].")
 DURATION_OPTION = click.option(
     "--duration", type=float, default=None, metavar="SECONDS",
@@ -485,9 +475,12 @@ def format_phase_table(motion: MotionPlan) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the command line and map errors to exit codes."""
-    debug = "--debug" in (argv if argv is not None else sys.argv[1:])
+    args = list(argv if argv is not None else sys.argv[1:])
+    debug = "--debug" in args
+    if debug:  # a global option: accepted before or after the sub-command
+        args = ["--debug", *(a for a in args if a != "--debug")]
     try:
-        rc = cli.main(args=argv, prog_name="anchorsim", standalone_mode=False)
+        rc = cli.main(args=args, prog_name="anchorsim", standalone_mode=False)
         return int(rc or 0) if isinstance(rc, int) else EXIT_OK
     except click.exceptions.Exit as exc:
         return exc.exit_code

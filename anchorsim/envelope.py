@@ -18,6 +18,7 @@ import pandas as pd
 
 from anchorsim.model.judge import Requirements
 from anchorsim.model.parameters import ParameterSet
+from anchorsim.model.simulation import DEFAULT_DT
 from anchorsim.trajectories import MotionPlan
 
 from .sweeps import SweepAxis, row_verdict, run_point, run_sweep
@@ -39,7 +40,7 @@ class SlopeLimit:
 
 
 def max_safe_slope(params: ParameterSet, plan: MotionPlan, req: Requirements, *,
-                   dt: float = 1e-4, duration: float | None = None, lo: float = 0.0,
+                   dt: float = DEFAULT_DT, duration: float | None = None, lo: float = 0.0,
                    hi: float = 100.0, tol: float = 0.5,
                    progress: Callable[[int], None] | None = None) -> SlopeLimit:
     """Largest slope in [lo, hi] at which the setup is safe, by bisection on the model.
@@ -74,7 +75,7 @@ def max_safe_slope(params: ParameterSet, plan: MotionPlan, req: Requirements, *,
 
 def envelope_map(params: ParameterSet, plan: MotionPlan, req: Requirements,
                  slopes: SweepAxis, pretensions: SweepAxis, *, out_dir: Path | None,
-                 dt: float = 1e-4, duration: float | None = None, workers: int | None = None,
+                 dt: float = DEFAULT_DT, duration: float | None = None, workers: int | None = None,
                  scheduler: str | None = None,
                  progress: Callable[[int, int], None] | None = None) -> pd.DataFrame:
     """Slope x pre-tension map; each point judged (``safe``, ``limiting``, ``failed``)."""

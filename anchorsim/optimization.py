@@ -11,7 +11,7 @@ import numpy as np
 
 from anchorsim.model import anchor_tree
 from anchorsim.model.judge import judge
-from anchorsim.model.simulation import SimulationResult, simulate
+from anchorsim.model.simulation import DEFAULT_DT, SimulationResult, simulate
 from anchorsim.optimize import InfeasibleSiteError, Optimum, Site, optimize_site
 from anchorsim.optimize.evaluate import BETA_KN, NLP_DT
 from anchorsim.optimize.profiles import SMOOTHING_WIDTH
@@ -82,8 +82,8 @@ def optimize_and_check(site: Site, mode: str, *, max_iter: int = 30,
     params = site.params.replace(source="optimum", pretension_kN=opt.candidate.pretension / 1e3)
     # Over the optimiser's horizon (the cycle time and the settling after it), at the model's
     # full resolution; the baseline over its own plan and the same settling.
-    check = simulate(params, opt.plan, dt=1e-4, duration=site.cycle_time + site.settle_time)
-    base = simulate(site.params, opt.baseline_plan, dt=1e-4,
+    check = simulate(params, opt.plan, dt=DEFAULT_DT, duration=site.cycle_time + site.settle_time)
+    base = simulate(site.params, opt.baseline_plan, dt=DEFAULT_DT,
                     duration=max(opt.baseline_plan.total_duration, site.cycle_time)
                     + site.settle_time)
     return OptimizationResult(optimum_record(site, opt, check, base), opt, opt.plan, check, base)
@@ -95,7 +95,7 @@ def run_optimization(site: Site, mode: str, out_dir: Path, *, plots: bool = True
     req = site.requirements
     from tqdm import tqdm
 
-    from .cli import UnsafeResultError
+    from .errors import UnsafeResultError
 
     with tqdm(desc="optimising", unit="sim", disable=None) as bar:
 
@@ -252,7 +252,7 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
             "nlp_peak_kN": nlp_peak,
             "resimulated_peak_kN": kf["rope_tension_max_kN"],
             "relative_difference": (kf["rope_tension_max_kN"] - nlp_peak) / nlp_peak,
-            "nlp_time_step_s": NLP_DT, "resimulation_time_step_s": 1e-4,
+            "nlp_time_step_s": NLP_DT, "resimulation_time_step_s": DEFAULT_DT,
             "acceleration_smoothing_s": SMOOTHING_WIDTH,
             "smooth_max_gap_kN": opt.measures["peak_kN"] - nlp_peak,
             "smooth_max_sharpness_per_kN": BETA_KN,

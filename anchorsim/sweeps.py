@@ -26,6 +26,7 @@ import pandas as pd
 
 from anchorsim.model.judge import Requirements, Verdict, judge
 from anchorsim.model.parameters import DEFINITION_BY_KEY, ParameterError, ParameterSet, _known
+from anchorsim.model.simulation import DEFAULT_DT
 from anchorsim.trajectories import MotionPlan, plan_to_dict
 
 METRICS: tuple[str, ...] = (
@@ -173,7 +174,7 @@ class SweepResult:
 
 
 def run_sweep(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan, *,
-              out_dir: Path | None, dt: float = 1e-4, duration: float | None = None,
+              out_dir: Path | None, dt: float = DEFAULT_DT, duration: float | None = None,
               workers: int | None = None, scheduler: str | None = None,
               progress: Callable[[int, int], None] | None = None,
               plots: bool = True, requirements: Requirements | None = None) -> SweepResult:

@@ -39,3 +39,9 @@ def test_bad_option_value_exits_2(tmp_path):
 def test_help_names_units(capsys):
     assert main(["plan", "--help"]) == EXIT_OK
     assert "[Hz]" in capsys.readouterr().out
+
+
+def test_debug_is_accepted_before_or_after_the_subcommand(tmp_path):
+    for args in (["--debug", "plan", "--out", str(tmp_path / "a"), "--no-plots"],
+                 ["plan", "--out", str(tmp_path / "b"), "--no-plots", "--debug"]):
+        assert main(args) == EXIT_OK

@@ -1,0 +1,27 @@
+"""Every error a run can end with, and its exit code (one place; the library raises,
+the command line maps)."""
+
+from __future__ import annotations
+
+EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_UNSAFE = 0, 1, 2, 3
+
+
+class UnsafeResultError(RuntimeError):
+    """A run finished but its result is infeasible or unsafe (exit code 3)."""
+
+
+def input_error_types() -> tuple[type[BaseException], ...]:
+    """Bad input (exit code 2): the message names what, where and what is allowed."""
+    from anchorsim.model.parameters import ParameterError
+    from anchorsim.model.simulation import UnstableStepError
+    from anchorsim.trajectories import PlanError
+
+    return (PlanError, ParameterError, UnstableStepError)
+
+
+def unsafe_error_types() -> tuple[type[BaseException], ...]:
+    """A result the physics judges unsafe or infeasible (exit code 3)."""
+    from anchorsim.model.integrate import DivergenceError
+    from anchorsim.model.statics import EquilibriumError
+
+    return (UnsafeResultError, DivergenceError, EquilibriumError)
