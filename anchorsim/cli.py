@@ -195,7 +195,9 @@ def requirement_options(f):
         given = {k: kwargs.pop(k) for k in ("rope_safety_factor", "anchor_safety_factor",
                                              "slide_tolerance_mm", "min_wheel_load_kN",
                                              "allow_wheel_lift_off")}
-        base = _file_requirements(kwargs.get("config"))
+        # Defaults from the site or config file the command reads (one language).
+        site_file = kwargs.get("site_file")
+        base = _file_requirements(str(site_file) if site_file else kwargs.get("config"))
         try:
             req = dataclasses.replace(base, **{k: v for k, v in given.items()
                                                if v is not None})
@@ -363,15 +365,14 @@ def envelope(config: str | None, plan_name: str, slopes: str,
     and does not slide, by bisection on the model; then a slope x pre-tension map of the
     safe region, marking whether the rope margin, the anchor margin or sliding limits.
     """
-    import json
 
     from tqdm import tqdm
 
     from anchorsim.trajectories import load_plan
 
     from .envelope import boundary, envelope_map, max_safe_slope, write_envelope
-    from .output import atomic_output_dir, progress_bar, provenance
-    from .sweeps import parse_axis
+    from .output import atomic_output_dir, progress_bar, provenance, write_json
+    from .sweeps import parse_axis, row_verdict, run_point
 
     if workers is not None and scheduler is not None:
         raise click.UsageError("give either --workers or --scheduler, not both")
@@ -390,8 +391,15 @@ def envelope(config: str | None, plan_name: str, slopes: str,
                    + (f"above it: {', '.join(lim.limited_by)}" if lim.limited_by else
                       "safe over the whole range"))
     with atomic_output_dir(out_dir) as tmp:
-        record = {"max_safe_slope_percent": lim.max_safe_slope_percent,
-                  "limited_by": list(lim.limited_by), "simulations": lim.simulations,
+        # The setup itself, at its own slope and pre-tension: the same verdict block as
+        # summary.json and optimum.json.
+        own = row_verdict(run_point(params, motion, {}, dt, duration), req)
+        click.echo(f"the setup itself ({params['slope_percent']:g} % slope, "
+                   f"{params['pretension_kN']:g} kN): "
+                   + ("SAFE" if own.safe else "UNSAFE: " + "; ".join(own.reasons)))
+        record = {"verdict": own.as_dict(),
+                  "max_safe_slope_percent": lim.max_safe_slope_percent,
+                  "limited_by": list(lim.limited_by), "simulations": lim.simulations + 1,
                   "requirements": req.as_dict()}
         if not no_map:
             with progress_bar("map", "point") as progress:
@@ -402,10 +410,9 @@ def envelope(config: str | None, plan_name: str, slopes: str,
             b = boundary(table)
             record["map_boundary"] = b.to_dict("records")
             click.echo(b.to_string(index=False, float_format=lambda v: f"{v:.1f}"))
-        (tmp / "envelope.json").write_text(json.dumps(
-            {**record, "provenance": provenance({"parameters": params.as_dict(),
-                                                 "plan": motion.name, "time_step_s": dt})},
-            indent=2, default=str) + "\n")
+        write_json(tmp / "envelope.json", {
+            **record, "provenance": provenance({"parameters": params.as_dict(),
+                                                "plan": motion.name, "time_step_s": dt})})
     click.echo(f"wrote {out_dir}/")
 
 
@@ -423,14 +430,18 @@ def envelope(config: str | None, plan_name: str, slopes: str,
               default=Path("out/optimize"), show_default=True, metavar="DIR",
               help="Folder for optimum.json, plan.json, plan.csv and the plots.")
 @click.option("--no-plots", is_flag=True, help="Skip the before/after plots.")
+@requirement_options
 def optimize(site_file: Path | None, config: str | None, pretension_only: bool,
-             timing_only: bool, max_iter: int, out_dir: Path, no_plots: bool) -> None:
+             timing_only: bool, max_iter: int, out_dir: Path, no_plots: bool,
+             requirements) -> None:
     """Pre-tension and link timing with the lowest peak rope tension within the margins.
 
     Writes DIR/optimum.json (pre-tension, peak before and after, margins achieved and
-    required, per-link timings, solver report, inputs, version), DIR/plan.json (loadable
-    by `anchorsim simulate --plan`), DIR/plan.csv (controller set-points) and plots. An
-    infeasible site gets a diagnosis and exit code 3.
+    required, the verdict, per-link timings, solver report, inputs, version),
+    DIR/plan.json (loadable by `anchorsim simulate --plan`), DIR/plan.csv (controller
+    set-points), DIR/config.toml (`anchorsim simulate --config DIR/config.toml` re-simulates
+    the optimum) and plots. The requirement options override the site file's
+    [requirements]. An infeasible site gets a diagnosis and exit code 3.
     """
     from anchorsim.optimize import load_site
 
@@ -444,6 +455,9 @@ def optimize(site_file: Path | None, config: str | None, pretension_only: bool,
         site = load_site(config)
     else:
         site = load_site(site_file, base=config)
+    import dataclasses
+
+    site = dataclasses.replace(site, requirements=requirements)  # options override the file
     run_optimization(site, mode, out_dir, plots=not no_plots, max_iter=max_iter,
                      echo=click.echo)
 

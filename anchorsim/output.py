@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 import json
+import math
 import os
 import platform
 import shutil
@@ -71,9 +72,24 @@ def json_default(o: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
+def strict_json(data: Any) -> Any:
+    """``data`` with every non-finite number as null: strict JSON (RFC 8259) has no NaN or
+    Infinity, and strict parsers reject the bare tokens."""
+    if isinstance(data, dict):
+        return {k: strict_json(v) for k, v in data.items()}
+    if isinstance(data, list | tuple):
+        return [strict_json(v) for v in data]
+    if hasattr(data, "item") and not isinstance(data, str):
+        data = data.item()
+    if isinstance(data, float) and not math.isfinite(data):
+        return None
+    return data
+
+
 def write_json(path: Path, data: Any) -> None:
-    """An indented, newline-terminated JSON result file."""
-    path.write_text(json.dumps(data, indent=2, default=json_default) + "\n", encoding="utf-8")
+    """An indented, newline-terminated, strict JSON result file (non-finite -> null)."""
+    path.write_text(json.dumps(strict_json(data), indent=2, default=json_default,
+                               allow_nan=False) + "\n", encoding="utf-8")
 
 
 def provenance(inputs: dict[str, Any]) -> dict[str, Any]:

@@ -52,3 +52,13 @@ def test_simulate_runs_a_site_file_with_its_plan_and_requirements(tmp_path):
                  "--no-plots", "--out", str(tmp_path / "sim2")]) == EXIT_OK
     s2 = json.loads((tmp_path / "sim2" / "summary.json").read_text())
     assert s2["verdict"]["requirements"]["rope_safety_factor"] == 2
+
+
+def test_optimize_takes_the_requirement_options_over_the_site_files(tmp_path):
+    """An option given on the command line is what the optimiser judges by (statics alone
+    decide this one, no NLP: the record says which requirement it was held to)."""
+    out = tmp_path / "opt"
+    assert main(["optimize", "--config", "paper", "--required-anchor-factor", "5",
+                 "--no-plots", "--out", str(out)]) == 3
+    rec = json.loads((out / "optimum.json").read_text())
+    assert rec["required_anchor_safety_factor"] == 5

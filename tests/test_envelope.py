@@ -43,3 +43,13 @@ def test_envelope_command_writes_its_record(tmp_path):
     rec = json.loads((out / "envelope.json").read_text())
     assert rec["requirements"]["rope_safety_factor"] == 2.0
     assert 0 < rec["max_safe_slope_percent"] <= 100
+
+
+def test_envelope_json_is_strict_and_carries_the_setups_verdict(tmp_path):
+    out = tmp_path / "env"
+    assert main(["envelope", "--config", "paper-fit", "--duration", "0.5", "--no-map",
+                 "--out", str(out)]) == EXIT_OK
+    text = (out / "envelope.json").read_text()
+    rec = json.loads(text, parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))
+    assert set(rec["verdict"]) >= {"safe", "reasons", "limiting", "requirements"}
+    assert "NaN" not in text and "Infinity" not in text

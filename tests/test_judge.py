@@ -51,7 +51,7 @@ def test_a_run_that_failed_is_not_computed_never_unsafe():
     v = judge(GOOD, Requirements(), error="Newton's method did not converge")
     assert v.reasons == ("not computed: Newton's method did not converge",)
 
-
+@pytest.mark.slow
 def test_simulate_sweep_and_envelope_agree_on_the_same_point(tmp_path):
     """The review's contradiction: paper-fit at 30 % / 10 kN was safe in the envelope
     and unsafe in simulate. Now all three judge the same figures the same way."""

@@ -80,7 +80,7 @@ def test_a_different_sweep_into_the_same_folder_is_refused(tmp_path, capsys):
     assert main(args) == EXIT_INPUT
     assert "holds a different sweep" in capsys.readouterr().err
 
-
+@pytest.mark.slow
 def test_dask_workers_give_the_serial_numbers_and_the_knee(tmp_path):
     axes = [sw.parse_axis("slope_percent", "50:60:10")]
     params, plan = load_parameters("paper-fit"), load_plan("paper")
@@ -92,7 +92,7 @@ def test_dask_workers_give_the_serial_numbers_and_the_knee(tmp_path):
     knee = json.loads((tmp_path / "knee.json").read_text())[0]["knee_slope_percent"]
     assert 55.0 < knee < 59.0  # Fig. 4: ~55 %; paper-fit is fitted to it (with 65 kN)
 
-
+@pytest.mark.slow
 def test_an_existing_scheduler_runs_the_same_sweep():
     import logging
 
