@@ -11,7 +11,6 @@ Conventions shared by every sub-command:
 from __future__ import annotations
 
 import logging
-import math
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -366,53 +365,19 @@ def envelope(config: str | None, plan_name: str, slopes: str,
     safe region, marking whether the rope margin, the anchor margin or sliding limits.
     """
 
-    from tqdm import tqdm
-
     from anchorsim.trajectories import load_plan
 
-    from .envelope import boundary, envelope_map, max_safe_slope, write_envelope
-    from .output import atomic_output_dir, progress_bar, provenance, write_json
-    from .sweeps import parse_axis, row_verdict, run_point
+    from .envelope import run_envelope
+    from .sweeps import parse_axis
 
     if workers is not None and scheduler is not None:
         raise click.UsageError("give either --workers or --scheduler, not both")
     params = _parameters(config, None, None)
     motion = load_plan(_plan_name(plan_name, config))
-    req = requirements
-    s_axis, p_axis = parse_axis("slope_percent", slopes), parse_axis("pretension_kN", pretensions)
-    with tqdm(desc="largest safe slope", unit="run", disable=None) as bar:
-        lim = max_safe_slope(params, motion, req, dt=dt, duration=duration,
-                             progress=lambda n: bar.update(1))
-    if math.isnan(lim.max_safe_slope_percent):
-        click.echo(f"not safe even on level ground: {', '.join(lim.limited_by)}")
-    else:
-        click.echo(f"largest safe slope at {params['pretension_kN']:g} kN pre-tension: "
-                   f"{lim.max_safe_slope_percent:.1f} % (+-{lim.tolerance_percent / 2:g}); "
-                   + (f"above it: {', '.join(lim.limited_by)}" if lim.limited_by else
-                      "safe over the whole range"))
-    with atomic_output_dir(out_dir) as tmp:
-        # The setup itself, at its own slope and pre-tension: the same verdict block as
-        # summary.json and optimum.json.
-        own = row_verdict(run_point(params, motion, {}, dt, duration), req)
-        click.echo(f"the setup itself ({params['slope_percent']:g} % slope, "
-                   f"{params['pretension_kN']:g} kN): "
-                   + ("SAFE" if own.safe else "UNSAFE: " + "; ".join(own.reasons)))
-        record = {"verdict": own.as_dict(),
-                  "max_safe_slope_percent": lim.max_safe_slope_percent,
-                  "limited_by": list(lim.limited_by), "simulations": lim.simulations + 1,
-                  "requirements": req.as_dict()}
-        if not no_map:
-            with progress_bar("map", "point") as progress:
-                table = envelope_map(params, motion, req, s_axis, p_axis, out_dir=None, dt=dt,
-                                     duration=duration, workers=workers, scheduler=scheduler,
-                                     progress=progress)
-            write_envelope(tmp, table, req, params.name, plots=not no_plots)
-            b = boundary(table)
-            record["map_boundary"] = b.to_dict("records")
-            click.echo(b.to_string(index=False, float_format=lambda v: f"{v:.1f}"))
-        write_json(tmp / "envelope.json", {
-            **record, "provenance": provenance({"parameters": params.as_dict(),
-                                                "plan": motion.name, "time_step_s": dt})})
+    run_envelope(params, motion, requirements, parse_axis("slope_percent", slopes),
+                 parse_axis("pretension_kN", pretensions), out_dir=out_dir, dt=dt,
+                 duration=duration, workers=workers, scheduler=scheduler,
+                 with_map=not no_map, plots=not no_plots, echo=click.echo)
     click.echo(f"wrote {out_dir}/")
 
 

@@ -139,3 +139,64 @@ def boundary(table: pd.DataFrame) -> pd.DataFrame:
         rows.append({"pretension_kN": s_r0,
                      "max_safe_slope_percent": float(safe.max()) if len(safe) else np.nan})
     return pd.DataFrame(rows)
+
+
+def run_envelope(params: ParameterSet, plan: MotionPlan, req: Requirements,
+                 slopes: SweepAxis, pretensions: SweepAxis, *, out_dir: Path,
+                 dt: float = DEFAULT_DT, duration: float | None = None,
+                 workers: int | None = None, scheduler: str | None = None,
+                 with_map: bool = True, plots: bool = True,
+                 echo: Callable[[str], None] = print) -> dict[str, Any]:
+    """The envelope command's work: the setup's own verdict, the largest safe slope, the
+    map; the folder written atomically (envelope.json, envelope.csv, envelope.png).
+    Returns the envelope.json record."""
+    from tqdm import tqdm
+
+    from .output import atomic_output_dir, progress_bar, provenance, write_json
+
+    with tqdm(desc="largest safe slope", unit="run", disable=None) as bar:
+        lim = max_safe_slope(params, plan, req, dt=dt, duration=duration,
+                             progress=lambda n: bar.update(1))
+    # The setup itself, at its own slope and pre-tension: the same verdict block as
+    # summary.json and optimum.json.
+    own = row_verdict(run_point(params, plan, {}, dt, duration), req)
+    record: dict[str, Any] = {
+        "verdict": own.as_dict(), "max_safe_slope_percent": lim.max_safe_slope_percent,
+        "tolerance_percent": lim.tolerance_percent, "limited_by": list(lim.limited_by),
+        "simulations": lim.simulations + 1, "requirements": req.as_dict()}
+    table = None
+    if with_map:
+        with progress_bar("map", "point") as progress:
+            table = envelope_map(params, plan, req, slopes, pretensions, out_dir=None, dt=dt,
+                                 duration=duration, workers=workers, scheduler=scheduler,
+                                 progress=progress)
+        record["map_boundary"] = boundary(table).to_dict("records")
+    with atomic_output_dir(out_dir) as tmp:
+        if table is not None:
+            write_envelope(tmp, table, req, params.name, plots=plots)
+        write_json(tmp / "envelope.json", {
+            **record, "provenance": provenance({"parameters": params.as_dict(),
+                                                "plan": plan.name, "time_step_s": dt})})
+    echo(format_envelope(params, record))
+    echo(f"wrote {out_dir}/")
+    return record
+
+
+def format_envelope(params: ParameterSet, record: dict[str, Any]) -> str:
+    """What the envelope command prints."""
+    v = record["verdict"]
+    lines = [f"the setup itself ({params['slope_percent']:g} % slope, "
+             f"{params['pretension_kN']:g} kN): "
+             + ("SAFE" if v["safe"] else "UNSAFE: " + "; ".join(v["reasons"]))]
+    s = record["max_safe_slope_percent"]
+    if s is None or (isinstance(s, float) and math.isnan(s)):
+        lines.append(f"not safe even on level ground: {', '.join(record['limited_by'])}")
+    else:
+        lines.append(f"largest safe slope at {params['pretension_kN']:g} kN pre-tension: "
+                     f"{s:.1f} % (+-{record['tolerance_percent'] / 2:g}); "
+                     + (f"above it: {', '.join(record['limited_by'])}"
+                                       if record["limited_by"] else "safe over the whole range"))
+    if "map_boundary" in record:
+        lines.append(pd.DataFrame(record["map_boundary"]).to_string(
+            index=False, float_format=lambda x: f"{x:.1f}"))
+    return "\n".join(lines)

@@ -13,7 +13,7 @@ from anchorsim.model import anchor_tree
 from anchorsim.model.judge import judge
 from anchorsim.model.simulation import DEFAULT_DT, SimulationResult, simulate
 from anchorsim.optimize import InfeasibleSiteError, Optimum, Site, optimize_site
-from anchorsim.optimize.evaluate import BETA_KN, NLP_DT
+from anchorsim.optimize.evaluate import BETA_KN
 from anchorsim.optimize.profiles import SMOOTHING_WIDTH
 from anchorsim.trajectories import LINKS, MotionPlan, dumps_plan, plan_to_dict, setpoints_frame
 
@@ -252,7 +252,7 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
             "nlp_peak_kN": nlp_peak,
             "resimulated_peak_kN": kf["rope_tension_max_kN"],
             "relative_difference": (kf["rope_tension_max_kN"] - nlp_peak) / nlp_peak,
-            "nlp_time_step_s": NLP_DT, "resimulation_time_step_s": DEFAULT_DT,
+            "nlp_time_step_s": site.time_step, "resimulation_time_step_s": DEFAULT_DT,
             "acceleration_smoothing_s": SMOOTHING_WIDTH,
             "smooth_max_gap_kN": opt.measures["peak_kN"] - nlp_peak,
             "smooth_max_sharpness_per_kN": BETA_KN,

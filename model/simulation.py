@@ -24,6 +24,17 @@ from .statics import InitialState
 DEFAULT_DT = 1e-4  # [s] the paper's step
 
 
+def check_step(modal: ModalAnalysis, dt: float, what: str = "--dt") -> None:
+    """Refuse a step outside RK4's stability region for the model's modes (and the slip
+    relaxation), naming a stable one: the simulator's and the optimiser's step alike."""
+    bound = modal.rk4_step_bound()
+    if dt > bound:
+        raise UnstableStepError(
+            f"time step {dt:g} s exceeds the RK4 stability bound {bound:.3g} s of this model "
+            f"(fastest rate {modal.fastest_rate:.4g} 1/s); use {what} "
+            f"{_nice_below(bound):g} or smaller")
+
+
 class UnstableStepError(ValueError):
     """The time step is above RK4's stability bound for this model (bad input)."""
 
@@ -335,20 +346,15 @@ def simulate(
     inputs = plan_inputs(plan)
     u0 = parked_inputs(plan)
     init, k, modal = parked_modes(model, params, u0)
-    bound = modal.rk4_step_bound()
-    if dt > bound:
-        raise UnstableStepError(
-            f"time step {dt:g} s exceeds the RK4 stability bound {bound:.3g} s of this model "
-            f"(fastest rate {modal.fastest_rate:.4g} 1/s); use --dt {_nice_below(bound):g} "
-            "or smaller"
-        )
+    check_step(modal, dt)
     report = (lambda done: progress(done, n_steps)) if progress else None
     try:
         X, Y = integrate(integ, init.x0, inputs, k, dt, n_steps, progress=report,
                          stop=tip_over_detector(model.output_names))
     except DivergenceError as exc:
         raise DivergenceError(
-            f"{exc}; the step {dt:g} s is within the linear stability bound {bound:.3g} s, so "
+            f"{exc}; the step {dt:g} s is within the linear stability bound "
+            f"{modal.rk4_step_bound():.3g} s, so "
             f"the cause is nonlinear (e.g. a wheel lifting off or the machine tipping); try "
             f"--dt {_nice_below(dt / 2):g} to check"
         ) from None

@@ -28,14 +28,15 @@ from anchorsim.model.integrate import (
     integrate,
     integrate_adjoint,
 )
+from anchorsim.model.modes import parked_modes
 from anchorsim.model.parameters import KEYS, ParameterSet
-from anchorsim.model.simulation import compiled_integrator
+from anchorsim.model.simulation import check_step, compiled_integrator
 from anchorsim.model.statics import InitialState, initial_state
 from anchorsim.trajectories import LINK_NAMES
 
 from .profiles import SMOOTHING_WIDTH, link_motion_expr
 
-NLP_DT = 5e-4  # [s] step inside the optimiser; the result is re-simulated at 0.1 ms
+NLP_DT = 5e-4  # [s] default step inside the optimiser (Site.time_step); re-simulated at 0.1 ms
 BETA_KN = 50.0  # [1/kN] sharpness of the smooth max/min (gap <= ln(n) / beta)
 NPL = 6  # per link: start time, speed, acceleration, braking, start, end (SI)
 
@@ -100,6 +101,9 @@ class Evaluator:
         self.model: HarvesterModel = compiled_integrator()[0]
         self.integ = opt_integrator(width)
         self.params, self.links, self.u0 = params, links, u0
+        # The same stability check as the simulator's (model.simulation.check_step).
+        check_step(parked_modes(self.model, params, u0)[2], dt,
+                   "[optimize] time_step_s")
         self.dt = dt
         self.n = round(duration / dt)
         self.i_tension = self.model.output_names.index("rope_tension_N")

@@ -369,7 +369,7 @@ def site_evaluator(site: Site) -> Evaluator:
     """The optimiser's evaluator for ``site``: the parked baseline pose, and a horizon that
     runs past the cycle time (what a stop does after it counts too)."""
     return Evaluator(site.params, site.links, site.cycle_time + site.settle_time,
-                     parked_inputs(site.baseline))
+                     parked_inputs(site.baseline), dt=site.time_step)
 
 
 def check_statics(site: Site, ev: Evaluator) -> tuple[float, np.ndarray]:

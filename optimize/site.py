@@ -18,6 +18,7 @@
     [optimize]
     pretension_min_kN = 5
     pretension_max_kN = 40
+    time_step_s = 5e-4            # the optimiser's RK4 step (re-simulated at 0.1 ms)
     [task]
     plan = "paper"                # the baseline motion: a built-in plan or a plan file
     cycle_time_s = 8.5            # default: the baseline plan's duration
@@ -103,6 +104,7 @@ class Site:
     pretension_range_kN: tuple[float, float]
     settle_time: float = 2.0
     requirements: Requirements = field(default_factory=Requirements)
+    time_step: float = 5e-4  # [s] the optimiser's RK4 step (checked against its bound)
     rules: tuple[Rule, ...] = field(default_factory=tuple)
     anchor_capacity_source: str = "parameter set"
     name: str = "baseline"
@@ -206,7 +208,8 @@ def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None =
                        if params["anchor_capacity_kN"] == 0 else "anchor_capacity_kN")
     req = site_requirements(data, source)
     opt = data.get("optimize", {})
-    _only(opt, ("pretension_min_kN", "pretension_max_kN"), f"{source} [optimize]")
+    _only(opt, ("pretension_min_kN", "pretension_max_kN", "time_step_s"), f"{source} [optimize]")
+    time_step = _num(opt.get("time_step_s", Site.time_step), f"{source} [optimize] time_step_s")
     lo = _num(opt.get("pretension_min_kN", 1.0), f"{source} [optimize] pretension_min_kN")
     hi = _num(opt.get("pretension_max_kN", 40.0), f"{source} [optimize] pretension_max_kN")
     if hi <= lo or hi >= params["rope_breaking_force_kN"]:
@@ -255,7 +258,7 @@ def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None =
     return Site(
         params=params, links=links, baseline=baseline, cycle_time=cycle,
         pretension_range_kN=(lo, hi), settle_time=settle,
-        requirements=req,
+        requirements=req, time_step=time_step,
         rules=tuple(rules), anchor_capacity_source=capacity_source,
         name=Path(source).stem if source.endswith(".toml") else source,
     )

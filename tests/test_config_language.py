@@ -62,3 +62,15 @@ def test_optimize_takes_the_requirement_options_over_the_site_files(tmp_path):
                  "--no-plots", "--out", str(out)]) == 3
     rec = json.loads((out / "optimum.json").read_text())
     assert rec["required_anchor_safety_factor"] == 5
+
+
+def test_the_optimisers_step_is_settable_and_checked_against_rk4s_bound(tmp_path):
+    from anchorsim.model.simulation import UnstableStepError
+    from anchorsim.optimize.nlp import site_evaluator
+
+    p = tmp_path / "site.toml"
+    p.write_text('base = "paper-fit"\n[optimize]\ntime_step_s = 2.5e-4\n')
+    assert site_evaluator(load_site(p)).dt == 2.5e-4
+    p.write_text('base = "paper-fit"\n[optimize]\ntime_step_s = 0.01\n')
+    with pytest.raises(UnstableStepError, match=r"\[optimize\] time_step_s"):
+        site_evaluator(load_site(p))
