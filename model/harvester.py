@@ -223,39 +223,79 @@ def body_axes_spring(R: ca.SX, W: ca.SX, omega_b: ca.SX, c: ca.SX, c_rate: ca.SX
                           potential=0.5 * ca.sum1(stiffness * d**2), deformation=d)
 
 
-@cache
-def build_model() -> HarvesterModel:
-    """Declare every component, assemble the equations and the outputs (cached)."""
-    q, qd = ca.SX.sym("q", NQ), ca.SX.sym("qd", NQ)
-    # Prescribed coordinates of the dynamics: the nominal (rigid-crane) positions of the
-    # head pivot and the manipulator c.g. in the body frame, with their rates. They follow
-    # from the link coordinates by the crane kinematics (``prescribed`` below), evaluated
-    # once per stage time instead of inside every right-hand side.
-    theta, thetad, thetadd = (ca.SX.sym("points", NPOINTS), ca.SX.sym("pointsd", NPOINTS),
-                              ca.SX.sym("pointsdd", NPOINTS))
-    links = ca.SX.sym("links", 12)  # [q; q'; q''] of column, boom, handle, telescope
-    z = ca.SX.sym("slip", NZ)
-    p = ca.SX.sym("p", NP)
-    names = (*KEYS, *INTERNAL_KEYS)
+@dataclass(frozen=True, eq=False)  # identity hash: holds CasADi objects
+class _Frame:
+    """The symbols every component is declared on, and the body's exact kinematics."""
 
-    def par(key: str) -> ca.SX:
-        # Symbolic and in SI (ParameterSet.vector): one compiled model serves every value.
-        return p[names.index(key)]
+    q: ca.SX
+    qd: ca.SX
+    theta: ca.SX
+    thetad: ca.SX
+    z: ca.SX
+    par: Callable[[str], ca.SX]
+    cos_a: ca.SX
+    sin_a: ca.SX
+    g_dir: ca.SX
+    c: ca.SX  # body c.g.
+    R: ca.SX  # body -> slope frame
+    W: ca.SX  # angle rates -> body-axes angular velocity
+    omega_b: ca.SX
+    h_cg: ca.SX
 
-    def qv(name: str) -> ca.SX:
-        return q[INDEX[name]]
+    def qv(self, name: str) -> ca.SX:
+        return self.q[INDEX[name]]
 
-    def q3(first: str) -> ca.SX:
+    def q3(self, first: str) -> ca.SX:
         i = INDEX[first]
-        return q[i : i + 3]
+        return self.q[i : i + 3]
 
-    tan_a = par("slope_percent")
-    cos_a = 1 / ca.sqrt(1 + tan_a**2)
-    sin_a = tan_a * cos_a
-    g_vec = G * ca.vertcat(sin_a, -cos_a, 0)
-    g_dir = ca.vertcat(sin_a, -cos_a, 0)
+    def body_point(self, b: ca.SX) -> ca.SX:
+        return self.c + self.R @ b
 
-    # --- derived masses and inertias
+
+@dataclass(frozen=True, eq=False)
+class _Masses:
+    m_wheel: ca.SX
+    m_log: ca.SX
+    m_head: ca.SX
+    m_body: ca.SX
+    j_body: ca.SX  # principal inertias (roll, yaw, pitch)
+    j_swing: ca.SX
+
+
+@dataclass(frozen=True, eq=False)
+class _Wheels:
+    """What the outputs read of the wheels, per wheel."""
+
+    normal_loads: list
+    tangential: list
+    limits: list
+    zdot: list
+    patches: list
+    contacts: list
+
+
+@dataclass(frozen=True, eq=False)
+class _Rope:
+    """What the outputs read of the winch, rope and tree."""
+
+    tension: ca.SX
+    chord: ca.SX
+    length: ca.SX
+    sag: ca.SX
+    n0: ca.SX
+    stretch: ca.SX
+    area: ca.SX
+    stem: ca.SX
+    lean: ca.SX
+    capacity: ca.SX
+
+
+I_C, I_A = INDEX["body_x"], INDEX["body_roll"]
+
+
+def _masses(par: Callable[[str], ca.SX]) -> _Masses:
+    """Derived masses and inertias."""
     m_wheel = par("wheel_mass_kg")
     m_log = par("log_density_kg_m3") * ca.pi / 4 * par("log_diameter_m") ** 2 * par("log_length_m")
     m_head = par("head_mass_kg") + m_log
@@ -267,29 +307,29 @@ def build_model() -> HarvesterModel:
     j_swing = (m_log * par("log_length_m") ** 2 / 12
                + par("head_mass_kg") * HEAD_GYRATION_RADIUS**2)
 
-    # --- body pose (exact rotation) and body-fixed points
-    c = q3("body_x")
-    angles = (qv("body_roll"), qv("body_yaw"), qv("body_pitch"))
-    R = body_rotation(*angles)
-    W = body_rate_matrix(*angles)
-    i_c, i_a = INDEX["body_x"], INDEX["body_roll"]
-    omega_b = ca.mtimes(W, qd[i_a : i_a + 3])
+    return _Masses(m_wheel, m_log, m_head, m_body, ca.vertcat(j_roll, j_yaw, j_pitch), j_swing)
 
-    def body_point(b: ca.SX) -> ca.SX:
-        return c + R @ b
 
-    h_cg = par("cg_height_m")
-    elements: list = [
-        MassPoint("body", m_body, c),
-        Rotor("body", ca.vertcat(j_roll, j_yaw, j_pitch), omega_b),
+def _body(f: _Frame, m: _Masses) -> list:
+    """The body: its mass at the c.g. and its principal inertias on the exact rotation."""
+    return [
+        MassPoint("body", m.m_body, f.c),
+        Rotor("body", m.j_body, f.omega_b),
     ]
 
-    # --- wheels: suspension (body y) and axle guidance (body x, z) to the body; tyre + soil
-    # radial contact (one-sided, through the wheel centre: a round wheel) to the ground;
-    # tangential tyre springs from the braked wheel's lowest material point to its ground
-    # patch, whose slip is an elastic-plastic friction state. A braked wheel turns with the
-    # body, so its tangential ground force acts at ground level and its moment about the
-    # wheel centre reaches the axle (MODEL.md §10).
+
+def _wheels(f: _Frame, m: _Masses) -> tuple[list, _Wheels]:
+    """Suspension (body y) and axle guidance (body x, z) to the body; tyre + soil radial
+    contact (one-sided, through the wheel centre: a round wheel) to the ground; tangential
+    tyre springs from the braked wheel's lowest material point to its ground patch, whose
+    slip is an elastic-plastic friction state. A braked wheel turns with the body, so its
+    tangential ground force acts at ground level and its moment about the wheel centre
+    reaches the axle (MODEL.md §10)."""
+    q, qd, theta, thetad, z, par, q3 = f.q, f.qd, f.theta, f.thetad, f.z, f.par, f.q3
+    c, R, W, omega_b, h_cg = f.c, f.R, f.W, f.omega_b, f.h_cg
+    i_c, i_a = I_C, I_A
+    elements: list = []
+    m_wheel = m.m_wheel
     axles = (par("axle_1_x_m"), par("axle_2_x_m"), par("axle_3_x_m"))
     half_track = par("track_width_m") / 2
     k_ty, k_gr = par("tyre_stiffness_y_N_m"), par("soil_stiffness_N_m")
@@ -356,6 +396,16 @@ def build_model() -> HarvesterModel:
         # Ground contact under the wheel centre (slope frame), for the tipping lines.
         contacts.append(ca.vertcat(pos[0], -h_cg, pos[2]))
 
+    return elements, _Wheels(normal_loads, tangential, limits, zdot, patches, contacts)
+
+
+def _crane_and_head(f: _Frame, m: _Masses) -> list:
+    """The manipulator's c.g. and the head + log on the prescribed crane, elastic."""
+    qd, theta, thetad, par, qv, q3 = f.qd, f.theta, f.thetad, f.par, f.qv, f.q3
+    R, W, omega_b, g_dir, body_point = f.R, f.W, f.omega_b, f.g_dir, f.body_point
+    i_c, i_a = I_C, I_A
+    elements: list = []
+    m_head, j_swing = m.m_head, m.j_swing
     # --- manipulator: c.g. on the moving crane plus an elastic displacement, sprung to the
     # body-fixed point it would occupy on a rigid crane.
     tip_b, cg_b = theta[0:3], theta[3:6]
@@ -413,6 +463,14 @@ def build_model() -> HarvesterModel:
         "crane and head mount", force,
         potential=0.5 * (k_c * ca.sumsqr(d_m) + k_h * ca.sumsqr(d_h))))
 
+    return elements
+
+
+def _winch_rope_tree(f: _Frame) -> tuple[list, _Rope]:
+    """The winch on its frame, the rope with its sag and mass, the anchor tree."""
+    q, qd, theta, thetad, par, qv = f.q, f.qd, f.theta, f.thetad, f.par, f.qv
+    h_cg, g_dir, cos_a, sin_a, body_point = f.h_cg, f.g_dir, f.cos_a, f.sin_a, f.body_point
+    elements: list = []
     # --- winch, rope and anchor tree
     # The tree stands vertical (slope frame: up = -g_dir) on its root plate, at the point
     # of the ground that puts the tie point a rope length from the winch's exit; it leans
@@ -479,6 +537,59 @@ def build_model() -> HarvesterModel:
                                   (1 - s_j) * r_drum + s_j * r_attach
                                   + 6 * s_j * (1 - s_j) * sag * n0))
     tension = one_sided_force(rope, q, qd, theta, thetad)
+
+    return elements, _Rope(tension, chord, length, sag, n0, stretch, area, stem, lean,
+                           capacity)
+
+
+@cache
+def build_model() -> HarvesterModel:
+    """Declare every component, assemble the equations and the outputs (cached)."""
+    q, qd = ca.SX.sym("q", NQ), ca.SX.sym("qd", NQ)
+    # Prescribed coordinates of the dynamics: the nominal (rigid-crane) positions of the
+    # head pivot and the manipulator c.g. in the body frame, with their rates. They follow
+    # from the link coordinates by the crane kinematics (``prescribed`` below), evaluated
+    # once per stage time instead of inside every right-hand side.
+    theta, thetad, thetadd = (ca.SX.sym("points", NPOINTS), ca.SX.sym("pointsd", NPOINTS),
+                              ca.SX.sym("pointsdd", NPOINTS))
+    links = ca.SX.sym("links", 12)  # [q; q'; q''] of column, boom, handle, telescope
+    z = ca.SX.sym("slip", NZ)
+    p = ca.SX.sym("p", NP)
+    names = (*KEYS, *INTERNAL_KEYS)
+
+    def par(key: str) -> ca.SX:
+        # Symbolic and in SI (ParameterSet.vector): one compiled model serves every value.
+        return p[names.index(key)]
+
+    def qv(name: str) -> ca.SX:
+        return q[INDEX[name]]
+
+    def q3(first: str) -> ca.SX:
+        i = INDEX[first]
+        return q[i : i + 3]
+
+    tan_a = par("slope_percent")
+    cos_a = 1 / ca.sqrt(1 + tan_a**2)
+    sin_a = tan_a * cos_a
+    g_vec = G * ca.vertcat(sin_a, -cos_a, 0)
+    g_dir = ca.vertcat(sin_a, -cos_a, 0)
+
+    m = _masses(par)
+    m_head = m.m_head
+    angles = (qv("body_roll"), qv("body_yaw"), qv("body_pitch"))
+    R = body_rotation(*angles)
+    W = body_rate_matrix(*angles)
+    f = _Frame(q=q, qd=qd, theta=theta, thetad=thetad, z=z, par=par, cos_a=cos_a, sin_a=sin_a,
+               g_dir=g_dir, c=q3("body_x"), R=R, W=W,
+               omega_b=ca.mtimes(W, qd[I_A : I_A + 3]), h_cg=par("cg_height_m"))
+    wheel_elements, wheels = _wheels(f, m)
+    rope_elements, rope = _winch_rope_tree(f)
+    elements = [*_body(f, m), *wheel_elements, *_crane_and_head(f, m), *rope_elements]
+    normal_loads, tangential, limits = wheels.normal_loads, wheels.tangential, wheels.limits
+    zdot, patches, contacts = wheels.zdot, wheels.patches, wheels.contacts
+    tension, chord, length, sag, n0 = rope.tension, rope.chord, rope.length, rope.sag, rope.n0
+    stretch, area, stem, lean, capacity = (rope.stretch, rope.area, rope.stem, rope.lean,
+                                           rope.capacity)
 
     col = collect(elements, q, qd, theta, thetad, g_vec)
     system = MechanicalSystem(
