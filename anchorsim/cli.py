@@ -3,7 +3,8 @@
 Conventions shared by every sub-command:
 
 * exit codes: 0 ok, 2 bad input (message names what, where and what is allowed),
-  3 infeasible or unsafe result, 1 internal error (``--debug`` shows the traceback);
+  3 infeasible or unsafe result, 1 internal error or numerical failure (``--debug``
+  shows the traceback);
 * output folders are written atomically: a failed run leaves ``--out`` as it was;
 * SI inside; every option names its unit.
 """
@@ -26,6 +27,7 @@ from .errors import (
     EXIT_OK,
     EXIT_UNSAFE,
     input_error_types,
+    numerical_error_types,
     unsafe_error_types,
 )
 
@@ -472,6 +474,11 @@ def main(argv: list[str] | None = None) -> int:
     except _unsafe_error_types() as exc:
         click.echo(f"unsafe or infeasible: {exc}", err=True)
         return EXIT_UNSAFE
+    except numerical_error_types() as exc:
+        if debug:
+            raise
+        click.echo(f"numerical failure (not a verdict on the machine): {exc}", err=True)
+        return EXIT_INTERNAL
     except _input_error_types() as exc:
         click.echo(f"error: {exc}", err=True)
         return EXIT_INPUT

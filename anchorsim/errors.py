@@ -21,7 +21,13 @@ def input_error_types() -> tuple[type[BaseException], ...]:
 
 def unsafe_error_types() -> tuple[type[BaseException], ...]:
     """A result the physics judges unsafe or infeasible (exit code 3)."""
+    return (UnsafeResultError,)
+
+
+def numerical_error_types() -> tuple[type[BaseException], ...]:
+    """A computation that failed (exit code 1, never passed off as "unsafe"): the
+    integration diverged, a static equilibrium was not found."""
     from anchorsim.model.integrate import DivergenceError
     from anchorsim.model.statics import EquilibriumError
 
-    return (UnsafeResultError, DivergenceError, EquilibriumError)
+    return (DivergenceError, EquilibriumError)

@@ -14,6 +14,7 @@ Criteria, in the order a verdict ranks them (a safety margin before a comfort on
   allowed.
 
 A run that could not be computed is never judged unsafe: its verdict is "not computed".
+A run shorter than the crane's motion is never judged safe: its verdict is "partial".
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from typing import Any
 CRITERIA: tuple[str, ...] = ("tip_over", "rope", "anchor", "slide", "wheel_load")
 SAFETY_CRITERIA: tuple[str, ...] = ("tip_over", "rope", "anchor")
 NOT_COMPUTED = "not computed"
+PARTIAL = "partial"
 
 
 @dataclass(frozen=True)
@@ -118,6 +120,10 @@ def judge(figures: Mapping[str, Any], req: Requirements, error: str | None = Non
     if error is not None:
         return Verdict(False, (NOT_COMPUTED,), (f"not computed: {error}",), req)
     failed, reasons = [], []
+    if bool(figures.get("partial", False)):
+        failed.append(PARTIAL)
+        reasons.append("partial run: it ends before the crane's last move does, so no "
+                       "verdict covers the operation (simulate at least the plan's duration)")
     if bool(figures.get("tipped_over", False)):
         failed.append("tip_over")
         reasons.append(str(figures.get("tip_over_description") or "the harvester tips over"))
@@ -140,5 +146,5 @@ def judge(figures: Mapping[str, Any], req: Requirements, error: str | None = Non
     return Verdict(not failed, tuple(failed), tuple(reasons), req)
 
 
-__all__ = ["CRITERIA", "NOT_COMPUTED", "SAFETY_CRITERIA", "Requirements", "Verdict", "judge",
-           "moved_mm"]
+__all__ = ["CRITERIA", "NOT_COMPUTED", "PARTIAL", "SAFETY_CRITERIA", "Requirements", "Verdict",
+           "judge", "moved_mm"]

@@ -232,6 +232,11 @@ class SimulationResult:
             "min_wheel_load_kN": float(loads.min() * 1e-3),
             "stability_margin_min": float(self.output("stability_margin").min()),
             "tipped_over": self.tipped is not None,
+            # The run ends before the crane stops (a --duration shorter than the plan's
+            # moves) and not because the machine tipped: a verdict would cover less than
+            # the operation.
+            "partial": bool(self.tipped is None
+                            and self.time[-1] < self.plan.moves_end_time - 0.5 * self.dt),
             "boom_lifting_moment_max_kNm": float(lift.max()),
             "initial_rope_tension_kN": self.initial.rope_tension * 1e-3,
             "initial_slide_mm": self.initial.slide * 1e3,

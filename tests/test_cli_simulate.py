@@ -103,3 +103,17 @@ def test_notebooks_are_stored_without_outputs():
         for cell in data["cells"]:
             if cell["cell_type"] == "code":
                 assert cell["outputs"] == [] and cell["execution_count"] is None, nb.name
+
+
+def test_a_numerical_failure_is_exit_1_not_unsafe(tmp_path, monkeypatch, capsys):
+    import anchorsim.model.simulation as sim
+    from anchorsim.model.integrate import DivergenceError
+
+    def diverge(*args, **kwargs):
+        raise DivergenceError("the state became non-finite at t = 1.2345 s")
+
+    monkeypatch.setattr(sim, "integrate", diverge)
+    rc = main(["simulate", "--duration", "0.3", "--no-plots", "--out", str(tmp_path / "x")])
+    err = capsys.readouterr().err
+    assert rc == 1 and "numerical failure" in err and "unsafe" not in err
+    assert not (tmp_path / "x").exists()  # nothing written

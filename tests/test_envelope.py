@@ -26,7 +26,9 @@ def test_limits_names_each_failing_criterion():
 
 
 def test_bisection_brackets_the_largest_safe_slope():
-    params, plan, req = load_parameters("paper-fit"), load_plan("paper"), Requirements()
+    # The parked machine (a run shorter than a plan's moves is never judged safe): the
+    # margins and the settling slide still change with the slope.
+    params, plan, req = load_parameters("paper-fit"), load_plan("idle"), Requirements()
     lim = max_safe_slope(params, plan, req, duration=1.5, tol=2.0)
     s = lim.max_safe_slope_percent
     assert 0 < s < 100 and lim.limited_by
@@ -38,7 +40,8 @@ def test_bisection_brackets_the_largest_safe_slope():
 
 def test_envelope_command_writes_its_record(tmp_path):
     out = tmp_path / "env"
-    assert main(["envelope", "--config", "paper-fit", "--duration", "0.5", "--no-map",
+    assert main(["envelope", "--config", "paper-fit", "--plan", "idle", "--duration", "0.5",
+                 "--no-map",
                  "--out", str(out)]) == EXIT_OK
     rec = json.loads((out / "envelope.json").read_text())
     assert rec["requirements"]["rope_safety_factor"] == 2.0
@@ -47,7 +50,8 @@ def test_envelope_command_writes_its_record(tmp_path):
 
 def test_envelope_json_is_strict_and_carries_the_setups_verdict(tmp_path):
     out = tmp_path / "env"
-    assert main(["envelope", "--config", "paper-fit", "--duration", "0.5", "--no-map",
+    assert main(["envelope", "--config", "paper-fit", "--plan", "idle", "--duration", "0.5",
+                 "--no-map",
                  "--out", str(out)]) == EXIT_OK
     text = (out / "envelope.json").read_text()
     rec = json.loads(text, parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))

@@ -55,7 +55,7 @@ def test_a_run_that_failed_is_not_computed_never_unsafe():
 def test_simulate_sweep_and_envelope_agree_on_the_same_point(tmp_path):
     """The review's contradiction: paper-fit at 30 % / 10 kN was safe in the envelope
     and unsafe in simulate. Now all three judge the same figures the same way."""
-    args = ["--config", "paper-fit", "--duration", "2.0"]
+    args = ["--config", "paper-fit", "--plan", "idle", "--duration", "2.0"]
     rc = main(["simulate", *args, "--slope-percent", "30", "--pretension-kN", "10",
                "--no-plots", "--out", str(tmp_path / "sim")])
     verdict = json.loads((tmp_path / "sim" / "summary.json").read_text())["verdict"]
@@ -75,3 +75,13 @@ def test_simulate_sweep_and_envelope_agree_on_the_same_point(tmp_path):
                "--required-rope-factor", "50", "--fail-unsafe", "--no-plots",
                "--out", str(tmp_path / "sim2")])
     assert rc == EXIT_UNSAFE
+
+
+def test_a_run_shorter_than_the_crane_motion_is_never_safe(tmp_path):
+    """The review's case: --duration 3 on an 8.5 s plan printed SAFE for a run whose full
+    operation is unsafe. A partial run now says so and is never safe."""
+    rc = main(["simulate", "--config", "paper-fit", "--duration", "3", "--no-plots",
+               "--fail-unsafe", "--out", str(tmp_path / "short")])
+    v = json.loads((tmp_path / "short" / "summary.json").read_text())["verdict"]
+    assert rc == EXIT_UNSAFE and not v["safe"] and v["limiting"] == "partial"
+    assert judge({**GOOD, "partial": True}, Requirements()).limiting == "partial"
