@@ -12,7 +12,7 @@ from anchorsim.model.simulation import DEFAULT_DT, SimulationResult
 from anchorsim.model.simulation import simulate as _simulate
 from anchorsim.trajectories import MotionPlan, load_plan, plan_to_dict
 
-from .output import atomic_output_dir, progress_bar, provenance, write_json
+from .output import atomic_output_dir, check_output_dir, progress_bar, provenance, write_json
 
 
 def simulate(config: str | Path | ParameterSet | None = None,
@@ -132,6 +132,7 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
     from .errors import UnsafeResultError
 
     req = requirements or Requirements()
+    check_output_dir(out_dir)  # before the work, not after it
     plan = plan if isinstance(plan, MotionPlan) else load_plan(plan)
     with progress_bar("simulating", "step", unit_scale=True, leave=False) as progress:
         res = _simulate(params, plan, dt=dt, duration=duration, progress=progress)

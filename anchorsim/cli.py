@@ -11,6 +11,7 @@ Conventions shared by every sub-command:
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import sys
 from pathlib import Path
@@ -454,8 +455,19 @@ def format_phase_table(motion: MotionPlan) -> str:
     return "\n".join(lines)
 
 
+def _terminate(signum: int, frame: object) -> None:
+    raise SystemExit(128 + signum)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the command line and map errors to exit codes."""
+    import signal
+
+    # SIGTERM unwinds like Ctrl-C: temporaries are removed, nothing half-written stays
+    # (exit 143 = 128 + SIGTERM). The command line may set process-wide handlers; the
+    # library never does.
+    with contextlib.suppress(ValueError):  # not in the main thread: leave it
+        signal.signal(signal.SIGTERM, _terminate)
     args = list(argv if argv is not None else sys.argv[1:])
     debug = "--debug" in args
     if debug:  # a global option: accepted before or after the sub-command

@@ -152,8 +152,9 @@ def run_envelope(params: ParameterSet, plan: MotionPlan, req: Requirements,
     Returns the envelope.json record."""
     from tqdm import tqdm
 
-    from .output import atomic_output_dir, progress_bar, provenance, write_json
+    from .output import atomic_output_dir, check_output_dir, progress_bar, provenance, write_json
 
+    check_output_dir(out_dir)
     with tqdm(desc="largest safe slope", unit="run", disable=None) as bar:
         lim = max_safe_slope(params, plan, req, dt=dt, duration=duration,
                              progress=lambda n: bar.update(1))

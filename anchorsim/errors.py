@@ -10,13 +10,17 @@ class UnsafeResultError(RuntimeError):
     """A run finished but its result is infeasible or unsafe (exit code 3)."""
 
 
+class OutputFolderError(ValueError):
+    """--out names something this tool must not replace (exit code 2)."""
+
+
 def input_error_types() -> tuple[type[BaseException], ...]:
     """Bad input (exit code 2): the message names what, where and what is allowed."""
     from anchorsim.model.parameters import ParameterError
     from anchorsim.model.simulation import UnstableStepError
     from anchorsim.trajectories import PlanError
 
-    return (PlanError, ParameterError, UnstableStepError)
+    return (PlanError, ParameterError, UnstableStepError, OutputFolderError)
 
 
 def unsafe_error_types() -> tuple[type[BaseException], ...]:

@@ -11,44 +11,80 @@ import platform
 import shutil
 import sys
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 from . import __version__
 
+MARKER = ".anchorsim-result"  # in every result folder this writer makes
+# What a result folder of this tool holds (older ones have no marker yet).
+RESULT_PATTERNS = ("*.png", "*.json", "*.csv", "*.parquet", "config.toml", MARKER)
+STALE_S = 600.0  # a temporary of this tool older than this is left over from a killed run
+
+
+def _is_result_folder(out: Path) -> bool:
+    entries = list(out.iterdir())
+    return not entries or (out / MARKER).exists() or all(
+        e.is_file() and any(e.match(p) for p in RESULT_PATTERNS) for e in entries)
+
+
+def _sweep_stale_temporaries(out: Path) -> None:
+    """Remove this tool's temporaries beside ``out`` that a killed run left behind."""
+    now = time.time()
+    for d in (*out.parent.glob(f".{out.name}.tmp-*"), *out.parent.glob(f".{out.name}.old-*")):
+        with contextlib.suppress(OSError):
+            if d.is_dir() and now - d.stat().st_mtime > STALE_S:
+                shutil.rmtree(d, ignore_errors=True)
+
+
+def check_output_dir(out: str | Path) -> None:
+    """Refuse an --out this tool must not replace: a file, or a folder holding anything
+    but one of its results. Commands call it before they compute."""
+    from .errors import OutputFolderError
+
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise OutputFolderError(f"--out {out} exists and is not a folder")
+    if out.is_dir() and not _is_result_folder(out):
+        foreign = sorted(e.name for e in out.iterdir())[:3]
+        raise OutputFolderError(
+            f"--out {out} holds files that are not an anchorsim result ({', '.join(foreign)}"
+            f"{', ...' if len(foreign) == 3 else ''}); choose a new or an empty folder")
+
 
 @contextlib.contextmanager
 def atomic_output_dir(out: str | Path) -> Iterator[Path]:
-    """Yield a temporary folder beside ``out``; on success move its files into ``out``.
+    """Yield a temporary folder beside ``out``; on success it becomes ``out``.
 
-    On any exception the temporary folder is removed and ``out`` is left as it was, so a
-    failed run never leaves a half-written result. A new ``out`` appears in one rename;
-    into an existing ``out`` each file is moved with an atomic ``os.replace``.
+    Afterwards ``out`` holds exactly this run's files: an earlier result there is replaced
+    as a whole (two renames), never mixed with the new one. On any exception (Ctrl-C and
+    SIGTERM included, see ``cli.main``) the temporary folder is removed and ``out`` is left
+    as it was. A folder holding anything but a result of this tool is refused
+    (``OutputFolderError``) before anything is computed into it.
     """
     out = Path(out)
+    check_output_dir(out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    _sweep_stale_temporaries(out)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     umask = os.umask(0)
     os.umask(umask)
     tmp.chmod(0o777 & ~umask)  # mkdtemp makes it private; the result folder should not be
     try:
         yield tmp
+        (tmp / MARKER).write_text(f"anchorsim {__version__}\n")
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     if not out.exists():
         os.replace(tmp, out)
         return
-    if not out.is_dir():
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise NotADirectoryError(f"{out} exists and is not a folder")
-    for item in tmp.iterdir():
-        target = out / item.name
-        if target.is_dir() and not item.is_dir():
-            shutil.rmtree(target)
-        os.replace(item, target)
-    tmp.rmdir()
+    old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
+    os.replace(out, old / "result")
+    os.replace(tmp, out)
+    shutil.rmtree(old, ignore_errors=True)
 
 
 @contextlib.contextmanager

@@ -1,0 +1,57 @@
+"""Result folders: exactly one run's files, never half-written, never someone else's."""
+
+import os
+import subprocess
+import sys
+import time
+
+from anchorsim.cli import EXIT_INPUT, EXIT_OK, main
+from anchorsim.output import STALE_S, atomic_output_dir
+
+
+def test_a_rerun_leaves_exactly_its_own_files(tmp_path):
+    out = tmp_path / "run"
+    assert main(["simulate", "--plan", "idle", "--duration", "0.2", "--out", str(out)]) == 0
+    assert list(out.glob("*.png"))
+    assert main(["simulate", "--plan", "idle", "--duration", "0.2", "--no-plots",
+                 "--out", str(out)]) == EXIT_OK
+    assert not list(out.glob("*.png"))  # the earlier run's plots are gone with it
+    assert (out / "summary.json").exists()
+
+
+def test_a_folder_with_other_files_is_refused_and_left_alone(tmp_path, capsys):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("my field notes")
+    rc = main(["simulate", "--plan", "idle", "--duration", "0.2", "--out", str(out)])
+    assert rc == EXIT_INPUT and "not an anchorsim result" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+
+
+def test_stale_temporaries_of_a_killed_run_are_swept_away(tmp_path):
+    out = tmp_path / "run"
+    stale, fresh = tmp_path / ".run.tmp-old", tmp_path / ".run.tmp-new"
+    for d in (stale, fresh):
+        d.mkdir()
+        (d / "big.parquet").write_bytes(b"0" * 1000)
+    past = time.time() - 2 * STALE_S
+    os.utime(stale, (past, past))
+    with atomic_output_dir(out) as tmp:
+        (tmp / "summary.json").write_text("{}")
+    assert not stale.exists() and fresh.exists()
+
+
+def test_sigterm_during_writing_leaves_no_temporary(tmp_path):
+    code = (
+        "import os, signal, sys\n"
+        "from pathlib import Path\n"
+        "from anchorsim import cli\n"
+        "from anchorsim.output import atomic_output_dir\n"
+        "signal.signal(signal.SIGTERM, cli._terminate)\n"
+        f"with atomic_output_dir(Path({str(tmp_path / 'run')!r})) as tmp:\n"
+        "    (tmp / 'timeseries.parquet').write_bytes(b'0' * 10000)\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True)
+    assert r.returncode == 143
+    assert list(tmp_path.iterdir()) == []  # no result, no temporary
