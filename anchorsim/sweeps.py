@@ -193,14 +193,11 @@ def run_sweep(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan, *,
         meta = out_dir / "sweep.json"
         csv_path = out_dir / "sweep.csv"
         if meta.exists() and csv_path.exists():
-            old = json.loads(meta.read_text())
-            if old.get("fingerprint") != definition["fingerprint"]:
-                raise ParameterError(
-                    f"{out_dir} holds a different sweep (other axes, parameters, plan or "
-                    "step); choose another --out or remove that folder")
-            prev = pd.read_csv(csv_path)
-            rows = prev.to_dict("records")
+            rows = _resumable_rows(out_dir, meta, csv_path, definition, names, columns)
             done = {_key(r, names) for r in rows}
+            # Rewrite the file with the rows kept: a torn last line must not swallow the
+            # next row appended to it.
+            _atomic_write(csv_path, pd.DataFrame(rows, columns=columns).to_csv(index=False))
         else:
             from .output import provenance
 
@@ -247,6 +244,55 @@ def run_sweep(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan, *,
             fig.savefig(tmp, dpi=110)
             os.replace(tmp, out_dir / "sweep.png")
     return result
+
+
+def _resumable_rows(out_dir: Path, meta: Path, csv_path: Path, definition: dict[str, Any],
+                    names: list[str], columns: list[str]) -> list[dict[str, Any]]:
+    """The finished rows of an interrupted sweep in ``out_dir``: each validated (a torn or
+    invalid row is dropped and recomputed); a corrupt folder is an input error saying what
+    is wrong and what to do."""
+    what_to_do = "remove the folder or choose another --out"
+    try:
+        old = json.loads(meta.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ParameterError(f"{meta} is not a readable sweep record ({exc}); "
+                             f"{what_to_do}") from None
+    if not isinstance(old, dict) or old.get("fingerprint") != definition["fingerprint"]:
+        raise ParameterError(f"{out_dir} holds a different sweep (other axes, parameters, "
+                             f"plan or step); {what_to_do}")
+    try:
+        prev = pd.read_csv(csv_path)
+    except (OSError, UnicodeDecodeError, pd.errors.ParserError,
+            pd.errors.EmptyDataError) as exc:
+        raise ParameterError(f"{csv_path} is not a readable sweep table ({exc}); "
+                             f"{what_to_do}") from None
+    missing = [c for c in (*names, "status") if c not in prev.columns]
+    if missing:
+        raise ParameterError(f"{csv_path} lacks the columns {', '.join(missing)}; "
+                             f"{what_to_do}")
+    return [r for r in prev.to_dict("records") if _valid_row(r, names)]
+
+
+def _valid_row(row: dict[str, Any], names: list[str]) -> bool:
+    """A whole row: its inputs, and either every metric finite or a recorded error."""
+    try:
+        if not all(math.isfinite(float(row[n])) for n in names):
+            return False
+    except (TypeError, ValueError):
+        return False
+    status = row.get("status")
+    if status == "ok":
+        return all(isinstance(row.get(m), bool | np.bool_) or (
+            _is_number(row.get(m)) and math.isfinite(float(row[m]))) for m in METRICS)
+    return isinstance(status, str) and status.startswith("error: ")
+
+
+def _is_number(v: Any) -> bool:
+    try:
+        float(v)
+    except (TypeError, ValueError):
+        return False
+    return True
 
 
 def _run_dask(todo: list[dict[str, float]], params: ParameterSet, plan: MotionPlan,

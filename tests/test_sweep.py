@@ -106,3 +106,30 @@ def test_an_existing_scheduler_runs_the_same_sweep():
                               scheduler=cluster.scheduler_address)
     local = sw.run_sweep(axes, params, plan, out_dir=None, duration=0.3, workers=1)
     assert remote.table["rope_tension_max_kN"][0] == local.table["rope_tension_max_kN"][0]
+
+
+def test_a_torn_last_row_is_recomputed_not_trusted(tmp_path, monkeypatch):
+    calls = []
+    first = _tiny(tmp_path, monkeypatch, calls)
+    csv = tmp_path / "sweep.csv"
+    text = csv.read_text()
+    csv.write_text(text[: text.rindex("\n", 0, len(text) - 1) + 25])  # cut mid-row
+    calls.clear()
+    again = _tiny(tmp_path, monkeypatch, calls)
+    assert calls == [60.0]  # the torn point again, nothing else
+    pd.testing.assert_frame_equal(again.table.drop(columns="elapsed_s"),
+                                  first.table.drop(columns="elapsed_s"))
+
+
+@pytest.mark.parametrize("damage", ["empty csv", "corrupt json"])
+def test_a_corrupt_sweep_folder_is_an_input_error_saying_what_to_do(tmp_path, damage, capsys):
+    args = ["sweep", "slope_percent", "40:50:10", "--duration", "0.2", "--workers", "1",
+            "--no-plots", "--out", str(tmp_path)]
+    assert main(args) == EXIT_OK
+    if damage == "empty csv":
+        (tmp_path / "sweep.csv").write_text("")
+    else:
+        (tmp_path / "sweep.json").write_text("{ not json")
+    assert main(args) == EXIT_INPUT
+    err = capsys.readouterr().err
+    assert "remove the folder or choose another --out" in err and "Traceback" not in err
