@@ -311,7 +311,10 @@ CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 class _Incumbent:
     """The best point any simulation has seen: IPOPT returns its last iterate, which after
-    an iteration limit may be worse than one it passed (feasible first, then lowest peak)."""
+    an iteration limit may be worse than one it passed. Feasible first, then the lowest
+    peak; between infeasible points the safety margins rank first (the peak within what
+    the rope and anchor allow: model.judge.SAFETY_CRITERIA), then the summed violation, so
+    an infeasible answer never trades a margin for the slide or a wheel's load."""
 
     def __init__(self, analytic: ca.Function, lbg: np.ndarray, ubg: np.ndarray,
                  scale: np.ndarray) -> None:
@@ -323,7 +326,10 @@ class _Incumbent:
         g = np.concatenate([[m["peak_kN"], m["slide_mm"], m["min_wheel_load_kN"]],
                             np.asarray(self.analytic(z)).ravel()])
         v = violation(g, self.lbg, self.ubg, self.scale)
-        return (v > FEASIBILITY_TOL, v if v > FEASIBILITY_TOL else 0.0, m["peak_kN"]), g
+        if v <= FEASIBILITY_TOL:
+            return (False, 0.0, 0.0, m["peak_kN"]), g
+        safety = violation(g[:1], self.lbg[:1], self.ubg[:1], self.scale[:1])  # the margins
+        return (True, safety, v, m["peak_kN"]), g
 
     def __call__(self, z: np.ndarray, run: Run) -> None:
         sc, g = self.score(z, run)
@@ -505,7 +511,7 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
         starts.append(screened_start(site, lay, sim, incumbent, (need, limit)))
     for x0 in starts:
         solve(lowest_peak, x0)
-    (infeasible, _, _), z_opt, gv = incumbent.best
+    (infeasible, *_), z_opt, gv = incumbent.best
     feasible = not infeasible
     cand = candidate(lay, z_opt)
     run = sim.run(z_opt)

@@ -250,9 +250,17 @@ def test_the_incumbent_prefers_feasible_then_the_lowest_peak():
     inc(np.array([0.5]), FakeRun(19.0, 9.0, 1.0))  # feasible
     inc(np.array([0.5]), FakeRun(14.0, 9.0, 0.2))  # lower peak but a wheel unloads
     inc(np.array([2.0]), FakeRun(13.0, 9.0, 1.0))  # analytic constraint (<= 1) violated
-    assert inc.best[0] == (False, 0.0, 19.0)
+    assert inc.best[0] == (False, 0.0, 0.0, 19.0)
     inc(np.array([0.2]), FakeRun(18.0, -9.9, 3.0))
-    assert inc.best[0] == (False, 0.0, 18.0)
+    assert inc.best[0] == (False, 0.0, 0.0, 18.0)
+    # Infeasible points: a margin is never traded for comfort. A peak 1 % over what the
+    # margins allow loses to a slide twice the tolerance, though its summed violation
+    # (0.01) is far smaller (1.0).
+    inc2 = _Incumbent(ca.Function("a", [z], [z]), np.array([-np.inf, -10, 0.5, 0.0]),
+                      np.array([20.0, 10, np.inf, 1.0]), np.array([20.0, 10, 28, 1]))
+    inc2(np.array([0.5]), FakeRun(20.2, 5.0, 1.0))
+    inc2(np.array([0.5]), FakeRun(15.0, 20.0, 1.0))
+    assert inc2.best[0][:2] == (True, 0.0) and inc2.best[0][3] == 15.0
     # Between infeasible points, the smaller violation in each requirement's own scale:
     # 12 mm against 10 mm (scale 10 mm) is 0.2, a wheel at -5 kN (scale 28 kN) 0.2 too.
     assert violation(np.array([12.0]), np.array([-10.0]), np.array([10.0]),
