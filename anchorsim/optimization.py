@@ -201,6 +201,15 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
                          f"(> {req.slide_tolerance_mm:g} mm): a tolerance of {moved:.1f} mm, "
                          "more pre-tension (with an anchor that takes it) or a longer cycle "
                          "time would be needed")
+    # The exported plan against every ordering rule of the site (a violation is an error
+    # in the diagnosis, never a plan written as if it were fine).
+    starts = {n: v["start_time_s"] for n, v in links.items()}
+    ends = {n: v["end_time_s"] for n, v in links.items()}
+    for rule in site.rules:
+        late = rule.violation_s(starts, ends)
+        if late > 1e-3:
+            diagnosis.append(f"the plan breaks the rule '{rule.describe()}': {rule.link} "
+                             f"starts {late:.3f} s too early")
     for n, link in links.items():
         if link["end_time_s"] > site.cycle_time * (1 + 1e-6):
             diagnosis.append(f"{n} reaches its target only at {link['end_time_s']:.2f} s "

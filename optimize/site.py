@@ -71,6 +71,37 @@ class Rule:
     after_end: bool
     delay: float = 0.0
 
+    def violation_s(self, starts: dict[str, float], ends: dict[str, float]) -> float:
+        """How much earlier than allowed ``link`` starts [s] (<= 0: the rule holds)."""
+        anchor = ends[self.other] if self.after_end else starts[self.other]
+        return anchor + self.delay - starts[self.link]
+
+    def describe(self) -> str:
+        return (f"{self.link} starts after the {'end' if self.after_end else 'start'} of "
+                f"{self.other}" + (f" + {self.delay:g} s" if self.delay else ""))
+
+
+def check_rules(rules: list[Rule], where: str) -> None:
+    """Refuse a rule on itself and rules that ask links to wait for each other in a loop
+    (no plan could meet them)."""
+    for r in rules:
+        if r.link == r.other:
+            raise ParameterError(f"{where}: the rule '{r.describe()}' refers to its own link")
+    after = {}
+    for r in rules:
+        after.setdefault(r.link, set()).add(r.other)
+
+    def visit(n: str, path: tuple[str, ...]) -> None:
+        for m in after.get(n, ()):
+            if m in path:
+                loop = " -> ".join((*path[path.index(m):], m))
+                raise ParameterError(f"{where}: the ordering rules wait for each other in a "
+                                     f"loop ({loop}); no plan can meet them")
+            visit(m, (*path, m))
+
+    for n in after:
+        visit(n, (n,))
+
 
 @dataclass(frozen=True)
 class Site:
@@ -255,6 +286,7 @@ def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None =
                                  f"{', '.join(LINK_NAMES)}")
         rules.append(Rule(r["link"], other, "starts_after_end_of" in r,
                           _num(r.get("delay_s", 0.0), f"{where} delay_s", 0.0, False)))
+    check_rules(rules, f"{source} [[task.rule]]")
     return Site(
         params=params, links=links, baseline=baseline, cycle_time=cycle,
         pretension_range_kN=(lo, hi), settle_time=settle,

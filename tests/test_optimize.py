@@ -101,6 +101,10 @@ def test_anchor_capacity_model():
     ("[links.bom]\nmax_speed_deg_s = 5\n", "did you mean 'boom'"),
     ("[requirements]\nrope_safety_facto = 3\n", "did you mean 'rope_safety_factor'"),
     ("[[task.rule]]\nlink = 'column'\nstarts_after_end_of = 'arm'\n", "must name links"),
+    ("[[task.rule]]\nlink = 'boom'\nstarts_after_end_of = 'boom'\n", "refers to its own link"),
+    ("[[task.rule]]\nlink = 'boom'\nstarts_after_end_of = 'column'\n[[task.rule]]\n"
+     "link = 'column'\nstarts_after_start_of = 'handle'\n[[task.rule]]\nlink = 'handle'\n"
+     "starts_after_end_of = 'boom'\n", "in a loop"),
     ("[task]\nsettle_time_s = -1\n", "settle_time_s: must be >= 0"),
 ])
 def test_bad_site_files(tmp_path, toml, needle):
@@ -311,3 +315,15 @@ def test_an_unreachable_requirement_is_diagnosed_not_claimed(tmp_path, capsys):
     assert any("along the slope" in d for d in rec["diagnosis"])
     assert (out / "plan.json").exists()
     assert "no timing and pre-tension meets every requirement" in capsys.readouterr().err
+
+
+def test_an_ordering_rule_violation_is_measured():
+    """The review's export: column starts 2.634 s, boom ends 3.165 s, rule 'column starts
+    after the end of boom' -> 0.531 s too early (the record's diagnosis says so)."""
+    from anchorsim.optimize.site import Rule
+
+    rule = Rule("column", "boom", after_end=True)
+    starts = {"column": 2.634, "boom": 0.0}
+    ends = {"column": 8.0, "boom": 3.165}
+    assert rule.violation_s(starts, ends) == pytest.approx(0.531)
+    assert Rule("column", "boom", after_end=False, delay=1.0).violation_s(starts, ends) < 0
