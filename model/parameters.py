@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import numbers
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -183,8 +184,13 @@ class ParameterSet:
 
     def replace(self, source: str = "override", name: str | None = None, **changes: float) -> ParameterSet:
         """A copy with some values changed (validated)."""
-        for k in changes:
+        for k, v in changes.items():
             _known(k, name or self.name)
+            # The Python API gets the TOML loader's checks: a number, not a bool or text.
+            if isinstance(v, bool) or not isinstance(v, numbers.Real):
+                d = DEFINITION_BY_KEY[k]
+                raise ParameterError(f"{name or self.name}: '{k}' must be a number [{d.unit}], "
+                                     f"got {type(v).__name__} {v!r}")
         values = {**self.values, **{k: float(v) for k, v in changes.items()}}
         sources = {**self.sources, **dict.fromkeys(changes, source)}
         return ParameterSet(values, sources, name or self.name)

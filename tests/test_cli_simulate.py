@@ -117,3 +117,12 @@ def test_a_numerical_failure_is_exit_1_not_unsafe(tmp_path, monkeypatch, capsys)
     err = capsys.readouterr().err
     assert rc == 1 and "numerical failure" in err and "unsafe" not in err
     assert not (tmp_path / "x").exists()  # nothing written
+
+
+@pytest.mark.parametrize("bad", [True, "high", [1.0]])
+def test_the_python_api_refuses_what_the_toml_loader_refuses(bad):
+    import anchorsim
+    from anchorsim.model.parameters import ParameterError
+
+    with pytest.raises(ParameterError, match="'slope_percent' must be a number"):
+        anchorsim.simulate(config="paper", slope_percent=bad, duration=0.1)
