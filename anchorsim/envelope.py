@@ -131,13 +131,36 @@ def write_envelope(out_dir: Path, table: pd.DataFrame, req: Requirements, title:
         plot_envelope(table, req, title).savefig(out_dir / "envelope.png", dpi=110)
 
 
+def safe_intervals(slopes: np.ndarray, safe: np.ndarray) -> list[tuple[float, float]]:
+    """The runs of safe map points along the slope, as (first, last) slopes [%]: the
+    model does not promise one interval (on gentle slopes the rope pulls the machine
+    uphill), so the map says what it found."""
+    order = np.argsort(slopes)
+    out: list[tuple[float, float]] = []
+    start = prev = None
+    for s, ok in zip(np.asarray(slopes)[order], np.asarray(safe)[order], strict=True):
+        if ok and start is None:
+            start = s
+        if not ok and start is not None:
+            out.append((float(start), float(prev)))
+            start = None
+        prev = s
+    if start is not None:
+        out.append((float(start), float(prev)))
+    return out
+
+
 def boundary(table: pd.DataFrame) -> pd.DataFrame:
-    """Per pre-tension, the largest slope of the map that is safe (nan if none)."""
+    """Per pre-tension, the largest safe slope of the map (nan if none), the safe runs of
+    slopes, and whether they are one interval."""
     rows = []
     for s_r0, g in table.groupby("pretension_kN"):
-        safe = g[g["safe"]]["slope_percent"]
+        runs = safe_intervals(g["slope_percent"].to_numpy(), g["safe"].to_numpy(bool))
         rows.append({"pretension_kN": s_r0,
-                     "max_safe_slope_percent": float(safe.max()) if len(safe) else np.nan})
+                     "max_safe_slope_percent": runs[-1][1] if runs else np.nan,
+                     "safe_slopes_percent": "; ".join(f"{a:g}-{b:g}" for a, b in runs)
+                     or "none",
+                     "one_interval": len(runs) <= 1})
     return pd.DataFrame(rows)
 
 
@@ -171,7 +194,12 @@ def run_envelope(params: ParameterSet, plan: MotionPlan, req: Requirements,
             table = envelope_map(params, plan, req, slopes, pretensions, out_dir=None, dt=dt,
                                  duration=duration, workers=workers, scheduler=scheduler,
                                  progress=progress)
-        record["map_boundary"] = boundary(table).to_dict("records")
+        b = boundary(table)
+        record["map_boundary"] = b.to_dict("records")
+        if not b["one_interval"].all():
+            record["note"] = ("the safe set is not one interval of slopes at every "
+                              "pre-tension (see map_boundary): the bisection's largest safe "
+                              "slope assumes it is; trust the map")
     with atomic_output_dir(out_dir) as tmp:
         if table is not None:
             write_envelope(tmp, table, req, params.name, plots=plots)
@@ -200,4 +228,6 @@ def format_envelope(params: ParameterSet, record: dict[str, Any]) -> str:
     if "map_boundary" in record:
         lines.append(pd.DataFrame(record["map_boundary"]).to_string(
             index=False, float_format=lambda x: f"{x:.1f}"))
+    if "note" in record:
+        lines.append(f"note: {record['note']}")
     return "\n".join(lines)

@@ -57,3 +57,22 @@ def test_envelope_json_is_strict_and_carries_the_setups_verdict(tmp_path):
     rec = json.loads(text, parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))
     assert set(rec["verdict"]) >= {"safe", "reasons", "limiting", "requirements"}
     assert "NaN" not in text and "Infinity" not in text
+
+
+def test_the_map_reports_safe_sets_that_are_not_one_interval():
+    """The model contradicts 'steeper is never safer' (the rope pulls the machine uphill on
+    gentle slopes): the map says what it finds."""
+    import numpy as np
+    import pandas as pd
+
+    from anchorsim.envelope import boundary, safe_intervals
+
+    slopes = np.array([30.0, 35, 40, 45, 50, 55])
+    assert safe_intervals(slopes, np.array([0, 1, 1, 0, 1, 0], bool)) == [(35.0, 40.0),
+                                                                            (50.0, 50.0)]
+    assert safe_intervals(slopes, np.zeros(6, bool)) == []
+    table = pd.DataFrame({"pretension_kN": [10.0] * 6, "slope_percent": slopes,
+                          "safe": [False, True, True, False, True, False]})
+    b = boundary(table).iloc[0]
+    assert b["max_safe_slope_percent"] == 50 and not b["one_interval"]
+    assert b["safe_slopes_percent"] == "35-40; 50-50"
