@@ -38,7 +38,6 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("anchorsim")
 
-_input_error_types, _unsafe_error_types = input_error_types, unsafe_error_types
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -483,7 +482,7 @@ def main(argv: list[str] | None = None) -> int:
     except click.exceptions.Abort:
         click.echo("aborted", err=True)
         return EXIT_INTERNAL
-    except _unsafe_error_types() as exc:
+    except unsafe_error_types() as exc:
         click.echo(f"unsafe or infeasible: {exc}", err=True)
         return EXIT_UNSAFE
     except numerical_error_types() as exc:
@@ -491,7 +490,7 @@ def main(argv: list[str] | None = None) -> int:
             raise
         click.echo(f"numerical failure (not a verdict on the machine): {exc}", err=True)
         return EXIT_INTERNAL
-    except _input_error_types() as exc:
+    except input_error_types() as exc:
         click.echo(f"error: {exc}", err=True)
         return EXIT_INPUT
     except Exception as exc:

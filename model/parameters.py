@@ -310,6 +310,18 @@ def load_parameters(config: str | Path | None = None, _seen: tuple[Path, ...] = 
                                    _seen=(*_seen, resolved))
 
 
+def species_parameters(species: Any, where: str) -> dict[str, float]:
+    """The root-plate parameters of a species (``model.anchor_tree.SPECIES``)."""
+    from .anchor_tree import SPECIES
+
+    if species not in SPECIES:
+        close = difflib.get_close_matches(str(species), list(SPECIES), n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else ""
+        raise ParameterError(f"{where}: unknown species '{species}' "
+                             f"(known: {', '.join(SPECIES)}){hint}")
+    return SPECIES[species]
+
+
 def parameters_from_mapping(data: Mapping[str, Any], source: str = "overrides",
                             base_dir: Path | None = None,
                             _seen: tuple[Path, ...] = ()) -> ParameterSet:
@@ -331,18 +343,11 @@ def parameters_from_mapping(data: Mapping[str, Any], source: str = "overrides",
         start = load_parameters(base_path, _seen)
     anchor = data.get("anchor")
     if isinstance(anchor, dict) and "species" in anchor:
-        from .anchor_tree import SPECIES
-
         anchor = dict(anchor)
-        species = anchor.pop("species")
-        if species not in SPECIES:
-            close = difflib.get_close_matches(str(species), list(SPECIES), n=1)
-            hint = f"; did you mean '{close[0]}'?" if close else ""
-            raise ParameterError(f"{source} [anchor]: unknown species '{species}' "
-                                 f"(known: {', '.join(SPECIES)}){hint}")
+        species = species_parameters(anchor.pop("species"), f"{source} [anchor]")
         # The species' root plate; the capacity then follows from the tree (0) unless
         # the file gives one.
-        anchor = {**SPECIES[species], "anchor_capacity_kN": 0.0, **anchor}
+        anchor = {**species, "anchor_capacity_kN": 0.0, **anchor}
         data["anchor"] = anchor
     flat: dict[str, Any] = {}
     for key, value in data.items():

@@ -45,10 +45,13 @@ from typing import Any
 
 from anchorsim.model import anchor_tree
 from anchorsim.model.judge import Requirements
-from anchorsim.model.parameters import ParameterError, ParameterSet, parameters_from_mapping
+from anchorsim.model.parameters import (
+    ParameterError,
+    ParameterSet,
+    parameters_from_mapping,
+    species_parameters,
+)
 from anchorsim.trajectories import LINK_BY_NAME, LINK_NAMES, MotionPlan, load_plan
-
-SPECIES = anchor_tree.SPECIES
 
 
 @dataclass(frozen=True)
@@ -163,19 +166,11 @@ def anchor_capacity_kN(species: str, diameter_m: float, height_m: float,
                        attachment_height_m: float) -> float:
     """Uprooting force at the tie point [kN]: ``C_reg * stem mass / h`` (ForestGALES),
     by the model's own formulas (``model.anchor_tree``)."""
-    tree = anchor_tree.properties({
-        **_species(species), "anchor_tree_diameter_m": diameter_m,
-        "anchor_tree_height_m": height_m, "anchor_attachment_height_m": attachment_height_m,
-        "anchor_cg_height_m": 0.4 * height_m, "anchor_root_plate_failure_rotation_deg": 2.5,
-        "anchor_stem_modulus_GPa": 12.0, "anchor_capacity_kN": 0.0})
-    return tree["capacity_from_root_plate_N"] / 1e3
-
-
-def _species(species: str) -> dict[str, float]:
-    if species not in SPECIES:
-        raise ParameterError(f"anchor: unknown species '{species}' "
-                             f"(known: {', '.join(SPECIES)})")
-    return SPECIES[species]
+    sp = species_parameters(species, "anchor")
+    stem = anchor_tree.stem_mass(diameter_m, height_m, sp["anchor_wood_density_kg_m3"],
+                                 sp["anchor_stem_form_factor"])
+    m_crit = anchor_tree.critical_moment(sp["anchor_c_reg_N_m_kg"], stem)
+    return anchor_tree.tie_point_capacity(m_crit, attachment_height_m) / 1e3
 
 
 def site_requirements(data: dict[str, Any], source: str) -> Requirements:
