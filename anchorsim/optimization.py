@@ -79,7 +79,7 @@ def optimize_and_check(site: Site, mode: str, *, max_iter: int = 30,
                        ) -> OptimizationResult:
     """Optimise and re-simulate the exported plan and the baseline at 0.1 ms."""
     opt = optimize_site(site, mode, max_iter=max_iter, progress=progress)
-    params = site.params.replace(source="optimum", pretension_kN=opt.candidate.pretension / 1e3)
+    params = site.params.replace(source="optimum", pretension_kN=opt.candidate.pretension_kN)
     # Over the optimiser's horizon (the cycle time and the settling after it), at the model's
     # full resolution; the baseline over its own plan and the same settling.
     check = simulate(params, opt.plan, dt=DEFAULT_DT, duration=site.cycle_time + site.settle_time)
@@ -237,7 +237,7 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
         # The same judge as simulate, sweep and envelope, on the re-simulated optimum.
         "verdict": verdict.as_dict(),
         "mode": opt.mode,
-        "pretension_kN": opt.candidate.pretension / 1e3,
+        "pretension_kN": opt.candidate.pretension_kN,
         "peak_rope_tension_kN": kf["rope_tension_max_kN"],
         "baseline_peak_rope_tension_kN": bf["rope_tension_max_kN"],
         "peak_allowed_kN": limit,

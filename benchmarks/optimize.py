@@ -16,8 +16,9 @@ import sys
 import time
 
 from anchorsim.optimize import InfeasibleSiteError, baseline_site, optimize_site
+from anchorsim.optimize.decision import layout
 from anchorsim.optimize.evaluate import opt_integrator
-from anchorsim.optimize.nlp import layout, site_evaluator
+from anchorsim.optimize.nlp import site_evaluator
 from anchorsim.optimize.site import Site
 
 

@@ -48,13 +48,13 @@ from .elements import (
     rate,
 )
 from .lagrange import Dynamics, MechanicalSystem, assemble
-from .parameters import KEYS
+from .parameters import MODEL_KEYS
 
 G = 9.81  # [m/s^2] standard gravity (rounded as in the paper's era of tables)
 
 # Internal inputs set at initialisation, appended to the parameter vector.
 INTERNAL_KEYS: tuple[str, ...] = ("rope_rest_length_m",)
-NP = len(KEYS) + len(INTERNAL_KEYS)
+NP = len(MODEL_KEYS) + len(INTERNAL_KEYS)
 
 # Mass fractions of the manipulator by link, to place its c.g. on the moving crane
 # (reconstructed: column 20 %, boom 40 %, handle 30 %, telescope 10 %, each at mid-length).
@@ -555,7 +555,7 @@ def build_model() -> HarvesterModel:
     links = ca.SX.sym("links", 12)  # [q; q'; q''] of column, boom, handle, telescope
     z = ca.SX.sym("slip", NZ)
     p = ca.SX.sym("p", NP)
-    names = (*KEYS, *INTERNAL_KEYS)
+    names = (*MODEL_KEYS, *INTERNAL_KEYS)
 
     def par(key: str) -> ca.SX:
         # Symbolic and in SI (ParameterSet.vector): one compiled model serves every value.

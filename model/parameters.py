@@ -45,6 +45,9 @@ class ParameterDef:
         Whether ``low`` itself is excluded (e.g. masses and stiffnesses must be > 0).
     description : str
         Meaning and symbol (paper notation where there is one).
+    in_model : bool
+        Whether the equations read it (it rides in the compiled parameter vector); the
+        others set the initial state (the pre-tension) or only describe the machine.
     """
 
     key: str
@@ -55,6 +58,7 @@ class ParameterDef:
     high: float
     low_open: bool
     description: str
+    in_model: bool = True
 
 
 _d = ParameterDef  # a short name for the table below
@@ -117,14 +121,14 @@ DEFINITIONS: tuple[ParameterDef, ...] = (
     _d("winch_frame_stiffness_N_m", "rope", "N/m", 1.0, 0, INF, True, "winch frame stiffness along the rope c_w"),
     _d("winch_frame_damping_N_s_m", "rope", "N s/m", 1.0, 0, INF, False, "winch frame damping along the rope"),
     _d("rope_length_m", "rope", "m", 1.0, 0, INF, True, "free rope length from winch to anchor tree L_r"),
-    _d("rope_diameter_mm", "rope", "mm", 1e-3, 0, INF, True, "nominal rope diameter d_r"),
+    _d("rope_diameter_mm", "rope", "mm", 1e-3, 0, INF, True, "nominal rope diameter d_r (descriptive: the equations use the metallic area)", in_model=False),
     _d("rope_metallic_area_mm2", "rope", "mm2", 1e-6, 0, INF, True, "total cross-section of the wires f_r"),
     _d("rope_modulus_GPa", "rope", "GPa", 1e9, 0, INF, True, "rope modulus on the metallic area E_r (c_r = E_r f_r / L_r)"),
     _d("rope_breaking_force_kN", "rope", "kN", 1e3, 0, INF, True, "minimum breaking force of the rope T_r"),
     _d("rope_linear_mass_kg_m", "rope", "kg/m", 1.0, 0, INF, True, "rope mass per metre (g_r / g)"),
     _d("rope_damping_N_s_m", "rope", "N s/m", 1.0, 0, INF, False, "rope axial damping"),
     _d("rope_slack_smoothing_mm", "rope", "mm", 1e-3, 0, INF, True, "width of the smooth taut/slack transition of the rope"),
-    _d("pretension_kN", "rope", "kN", 1e3, 0, INF, True, "pre-tension of the rope S_r0 (> 0: the rope hangs under its own weight)"),
+    _d("pretension_kN", "rope", "kN", 1e3, 0, INF, True, "pre-tension of the rope S_r0 (> 0: the rope hangs under its own weight; sets the initial rope rest length)", in_model=False),
     # anchor tree
     _d("anchor_tree_height_m", "anchor", "m", 1.0, 0, INF, True, "anchor tree height H_at"),
     _d("anchor_tree_diameter_m", "anchor", "m", 1.0, 0, INF, True, "anchor tree diameter D_at (at breast height)"),
@@ -141,6 +145,8 @@ DEFINITIONS: tuple[ParameterDef, ...] = (
 # fmt: on
 DEFINITION_BY_KEY: Mapping[str, ParameterDef] = MappingProxyType({d.key: d for d in DEFINITIONS})
 KEYS: tuple[str, ...] = tuple(d.key for d in DEFINITIONS)
+# The model's parameter vector: the keys the equations read, in this order.
+MODEL_KEYS: tuple[str, ...] = tuple(d.key for d in DEFINITIONS if d.in_model)
 GROUPS: tuple[str, ...] = tuple(dict.fromkeys(d.group for d in DEFINITIONS))
 
 
@@ -179,8 +185,9 @@ class ParameterSet:
         return self[key] * DEFINITION_BY_KEY[key].to_si
 
     def vector(self) -> np.ndarray:
-        """All values in SI, in the order of ``KEYS`` (the model's parameter vector)."""
-        return np.array([self.si(k) for k in KEYS])
+        """The values the equations read, in SI, in the order of ``MODEL_KEYS`` (the
+        model's parameter vector)."""
+        return np.array([self.si(k) for k in MODEL_KEYS])
 
     def replace(self, source: str = "override", name: str | None = None, **changes: float) -> ParameterSet:
         """A copy with some values changed (validated)."""

@@ -317,3 +317,30 @@ def knee_slope(model: HarvesterModel, params: ParameterSet, u0: np.ndarray,
 
 
 __all__ = ["EquilibriumError", "InitialState", "initial_state", "knee_slope", "static_need"]
+
+
+WHEEL_Y = [INDEX[f"wheel{k + 1}_y"] for k in range(6)]
+
+
+def radial_stiffness(params: ParameterSet) -> float:
+    """Tyre and soil in series under one wheel [N/m]."""
+    k_ty, k_gr = params.si("tyre_stiffness_y_N_m"), params.si("soil_stiffness_N_m")
+    return k_ty * k_gr / (k_ty + k_gr)
+
+
+def compression_wheel_loads(params: ParameterSet, X: np.ndarray) -> np.ndarray:
+    """Wheel loads [N] from the tyre and soil compression of states ``X`` (..., nx), one
+    column per wheel: negative, not zero, once a wheel lifts off (how far it would have
+    to be pulled down), so a lift-off keeps a gradient."""
+    return -X[..., WHEEL_Y] * radial_stiffness(params)
+
+
+def static_wheel_loads(model: HarvesterModel, params: ParameterSet, u: np.ndarray
+                       ) -> np.ndarray:
+    """Wheel loads [N] of the machine at rest in pose ``u`` with nothing slipping (only
+    the normal loads matter: the friction is raised until it holds); a lifted wheel's
+    load is negative (``compression_wheel_loads``)."""
+    init = initial_state(model, params.replace(wheel_friction=2.0), u)
+    y = np.asarray(model.outputs(init.x0, u, init.p)).ravel()
+    loads = y[[model.output_names.index(f"wheel{k + 1}_load_N") for k in range(6)]]
+    return np.minimum(loads, compression_wheel_loads(params, init.x0))

@@ -29,9 +29,15 @@ from anchorsim.model.integrate import (
     integrate_adjoint,
 )
 from anchorsim.model.modes import parked_modes
-from anchorsim.model.parameters import KEYS, ParameterSet
+from anchorsim.model.parameters import MODEL_KEYS, ParameterSet
 from anchorsim.model.simulation import check_step, compiled_integrator
-from anchorsim.model.statics import InitialState, initial_state
+from anchorsim.model.statics import (
+    WHEEL_Y,
+    InitialState,
+    compression_wheel_loads,
+    initial_state,
+    radial_stiffness,
+)
 from anchorsim.trajectories import LINK_NAMES
 
 from .profiles import SMOOTHING_WIDTH, link_motion_expr
@@ -73,9 +79,10 @@ def _stage_time(t: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Candidate:
-    """Pre-tension [N] and per-link (start time [s], speed, acceleration, braking) in SI."""
+    """Pre-tension [kN, the parameter set's unit] and per-link (start time [s], speed,
+    acceleration, braking) in SI."""
 
-    pretension: float
+    pretension_kN: float
     timing: dict[str, tuple[float, float, float, float]]
 
 
@@ -107,16 +114,14 @@ class Evaluator:
         self.dt = dt
         self.n = round(duration / dt)
         self.i_tension = self.model.output_names.index("rope_tension_N")
-        self.i_rest = len(KEYS) + INTERNAL_KEYS.index("rope_rest_length_m")
-        k_ty, k_gr = params.si("tyre_stiffness_y_N_m"), params.si("soil_stiffness_N_m")
-        self.k_radial = k_ty * k_gr / (k_ty + k_gr)
-        self.wheel_y = [INDEX[f"wheel{k + 1}_y"] for k in range(6)]
+        self.i_rest = len(MODEL_KEYS) + INTERNAL_KEYS.index("rope_rest_length_m")
+        self.k_radial = radial_stiffness(params)
         self._sensitivity: tuple[float, tuple[np.ndarray, float, float]] | None = None
 
     def tyre_loads_kN(self, X: np.ndarray) -> np.ndarray:
         """Wheel loads [kN] from the tyre and soil compression of states ``X`` (..., nx):
         negative, not zero, once a wheel lifts off, so a lift-off keeps a gradient."""
-        return -X[..., self.wheel_y] * self.k_radial / 1e3
+        return compression_wheel_loads(self.params, X) / 1e3
 
     # --- forward
     def P(self, cand: Candidate) -> np.ndarray:
@@ -126,12 +131,12 @@ class Evaluator:
             rows += [*cand.timing[name], lim.start, lim.end]
         return np.array(rows, dtype=float)
 
-    def initial(self, pretension: float) -> InitialState:
-        return initial_state(self.model, self.params.replace(pretension_kN=pretension / 1e3),
+    def initial(self, pretension_kN: float) -> InitialState:
+        return initial_state(self.model, self.params.replace(pretension_kN=pretension_kN),
                              self.u0)
 
     def run(self, cand: Candidate) -> Run:
-        init = self.initial(cand.pretension)
+        init = self.initial(cand.pretension_kN)
         k = self.model.dynamics.constants(init.p)
         P = self.P(cand)
         X, Y = integrate(self.integ, init.x0, _stage_time, np.concatenate([k, P]), self.dt,
@@ -163,14 +168,14 @@ class Evaluator:
         elif measure == "min_wheel_load_kN":
             loads = self.tyre_loads_kN(run.X[1:])
             w = _softmax(-loads.ravel()).reshape(loads.shape)
-            aX[1:, self.wheel_y] = w * (-self.k_radial / 1e3)
+            aX[1:, WHEEL_Y] = w * (-self.k_radial / 1e3)  # d(load)/d(wheel y)
         else:
             raise KeyError(measure)
         return aX, aY
 
     def gradients(self, cand: Candidate, run: Run,
                   with_pretension: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """Gradients of every measure (rows in ``MEASURES`` order): (d/d pretension [per N],
+        """Gradients of every measure (rows in ``MEASURES`` order): (d/d pretension [per kN],
         shape (3,); d/d P, shape (3, nP)), from one adjoint sweep."""
         seeds = [self.seeds(run, measure) for measure in self.MEASURES]
         gx0, gkP = integrate_adjoint(self.integ, run.X, _stage_time,
@@ -180,18 +185,18 @@ class Evaluator:
         gk, gP = gkP[:, : run.k.size], gkP[:, run.k.size :]
         if not with_pretension:
             return np.zeros(len(self.MEASURES)), gP
-        dx0, dL, dslide = self.pretension_sensitivity(cand.pretension)
+        dx0, dL, dslide = self.pretension_sensitivity(cand.pretension_kN)
         g = gx0 @ dx0 + gk[:, self.i_rest] * dL
         g[self.MEASURES.index("slide_mm")] += dslide * 1e3
         return g, gP
 
-    def pretension_sensitivity(self, pretension: float) -> tuple[np.ndarray, float, float]:
-        """d(x0), d(rope rest length), d(settling slide) per N of pre-tension: a central
+    def pretension_sensitivity(self, pretension_kN: float) -> tuple[np.ndarray, float, float]:
+        """d(x0), d(rope rest length), d(settling slide) per kN of pre-tension: a central
         difference of the statics, computed once per pre-tension for every measure."""
-        if self._sensitivity is None or self._sensitivity[0] != pretension:
-            d = max(1.0, 1e-4 * pretension)
-            lo, hi = self.initial(pretension - d), self.initial(pretension + d)
-            self._sensitivity = (pretension, (
+        if self._sensitivity is None or self._sensitivity[0] != pretension_kN:
+            d = max(1e-3, 1e-4 * pretension_kN)
+            lo, hi = self.initial(pretension_kN - d), self.initial(pretension_kN + d)
+            self._sensitivity = (pretension_kN, (
                 (hi.x0 - lo.x0) / (2 * d),
                 (hi.rope_rest_length - lo.rope_rest_length) / (2 * d),
                 (hi.slide - lo.slide) / (2 * d)))

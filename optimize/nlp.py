@@ -1,16 +1,15 @@
 """The nonlinear program: pre-tension and link timing for the lowest peak rope tension.
 
-Decision variables (numbers of order 1-10 for IPOPT): the pre-tension [kN] and, per
-moving link, its start time and the durations of its acceleration, steady and braking
-phases [s]; the speed, acceleration and braking limits follow and must stay within the
-machine's. Objective: the peak rope tension over the
-operation as a smooth maximum (log-sum-exp, sharpness ``BETA_KN``; its gap to the true
-maximum is reported). Constraints: the peak below what the rope and anchor margins allow
-(eqn. 17-18), the harvester's movement along the slope within the tolerance, every wheel
+The decision vector is ``decision.py``'s (pre-tension [kN], per moving link its start
+and phase durations [s]); the simulation and its exact gradients enter as a CasADi
+callback (``callback.py``). Objective: the peak rope tension over the operation as a
+smooth maximum (log-sum-exp, sharpness ``BETA_KN``; its gap to the true maximum is
+reported). Constraints: the peak below what the rope and anchor margins allow (eqn.
+17-18), the harvester's movement along the slope within the tolerance, every wheel
 loaded (a smooth minimum of the wheel loads, negative once one lifts off), every link at
-its target by the cycle time, and the ordering rules; judged over the cycle time and a
-settling time after it. IPOPT with exact gradients (``evaluate.py``) and a limited-memory
-Hessian, from two starts; the answer is the best point any simulation saw.
+its target by the cycle time within the machine's speed and acceleration limits, and the
+ordering rules; judged over the cycle time and a settling time after it. IPOPT with a
+limited-memory Hessian, from two starts; the answer is the best point any simulation saw.
 """
 
 from __future__ import annotations
@@ -24,9 +23,11 @@ import numpy as np
 
 from anchorsim.model import anchor_tree
 from anchorsim.model.simulation import parked_inputs
-from anchorsim.model.statics import static_need
+from anchorsim.model.statics import static_need, static_wheel_loads
 from anchorsim.trajectories import LINK_BY_NAME, LINK_NAMES, LinkMotion, MotionPlan
 
+from .callback import SimulationCallback
+from .decision import Layout, candidate, gentle_start, layout, limits_from_phases
 from .evaluate import Candidate, Evaluator, Run
 from .profiles import trapezoid
 from .site import Site
@@ -40,93 +41,7 @@ class InfeasibleSiteError(RuntimeError):
         self.diagnosis = diagnosis
 
 
-@dataclass(frozen=True)
-class Layout:
-    """Which variables are free, their bounds and start values (boundary units)."""
-
-    names: tuple[str, ...]
-    lower: np.ndarray
-    upper: np.ndarray
-    start: np.ndarray
-    moving: tuple[str, ...]
-    free_pretension: bool
-    free_timing: bool
-    fixed: Candidate
-    distances: dict[str, float] = field(default_factory=dict)
-
-
-def layout(site: Site, mode: str) -> Layout:
-    """Decision variables for ``mode`` = 'both', 'pretension' or 'timing'.
-
-    Timing is parametrised by each move's start time and phase durations (acceleration,
-    steady, braking): the cycle time is then a linear constraint, and the speed and
-    acceleration limits Ruckig needs follow in closed form (``limits_from_phases``).
-    """
-    base = site.baseline
-    pre = site.params["pretension_kN"]
-    lo_s, hi_s = site.pretension_range_kN
-    names, lower, upper, start = [], [], [], []
-    free_s = mode in ("both", "pretension")
-    free_t = mode in ("both", "timing")
-    if free_s:
-        names.append("pretension_kN")
-        lower.append(lo_s)
-        upper.append(hi_s)
-        start.append(min(max(pre, lo_s), hi_s))
-    moving = tuple(n for n in LINK_NAMES if site.links[n].end != site.links[n].start)
-    timing = {}
-    for n in LINK_NAMES:
-        lim, m = site.links[n], base.links[n]
-        t = (m.start_time, min(m.max_speed, lim.max_speed),
-             min(m.max_acceleration, lim.max_acceleration), min(m.max_braking, lim.max_braking))
-        timing[n] = t
-        if free_t and n in moving:
-            tr = trapezoid(t[0], abs(lim.end - lim.start), *t[1:])
-            names += [f"{n}.start_time_s", f"{n}.acceleration_s", f"{n}.steady_s",
-                      f"{n}.braking_s"]
-            lower += [0.0, 0.05, 0.0, 0.05]
-            upper += [site.cycle_time] * 4
-            start += [tr.start_time, tr.acceleration_time, tr.steady_time, tr.braking_time]
-    return Layout(tuple(names), np.array(lower), np.array(upper), np.array(start), moving,
-                  free_s, free_t, Candidate(pre * 1e3, timing),
-                  {n: abs(site.links[n].end - site.links[n].start) for n in LINK_NAMES})
-
-
-def limits_from_phases(distance: float, ta, tc, tb):
-    """Speed, acceleration and braking of the trapezoid with these phases (Ruckig, given
-    exactly these limits, returns exactly these phases)."""
-    s = ta / 2 + tc + tb / 2
-    v = distance / s
-    return v, v / ta, v / tb
-
-
-def _limits_jacobian(distance: float, ta: float, tc: float, tb: float) -> np.ndarray:
-    """d(t0, v, a, b) / d(t0, T_a, T_c, T_b)."""
-    s = ta / 2 + tc + tb / 2
-    d = distance
-    return np.array([
-        [1.0, 0.0, 0.0, 0.0],
-        [0.0, -d / (2 * s**2), -d / s**2, -d / (2 * s**2)],
-        [0.0, -d / (s * ta**2) - d / (2 * s**2 * ta), -d / (s**2 * ta), -d / (2 * s**2 * ta)],
-        [0.0, -d / (2 * s**2 * tb), -d / (s**2 * tb), -d / (s * tb**2) - d / (2 * s**2 * tb)],
-    ])
-
-
-def gentle_start(site: Site, lay: Layout) -> np.ndarray:
-    """A second start: every moving link from t = 0, spread over 95 % of the cycle time as
-    a triangle (the smallest acceleration that gets there); the baseline pre-tension."""
-    z = lay.start.copy()
-    i = 1 if lay.free_pretension else 0
-    if not lay.free_timing:
-        return z
-    half = 0.95 * site.cycle_time / 2
-    for _ in lay.moving:
-        z[i : i + 4] = [0.0, half, 0.0, half]
-        i += 4
-    return np.clip(z, lay.lower, lay.upper)
-
-
-def screened_start(site: Site, lay: Layout, sim: _Simulation, incumbent: _Incumbent,
+def screened_start(site: Site, lay: Layout, sim: SimulationCallback, incumbent: _Incumbent,
                    band_kN: tuple[float, float], points: int = 5) -> np.ndarray:
     """The gentle start at the pre-tension that violates the requirements least, among
     ``points`` between the static need and the peak allowed (clipped to the winch's range);
@@ -146,126 +61,11 @@ def screened_start(site: Site, lay: Layout, sim: _Simulation, incumbent: _Incumb
     return best[1]
 
 
-def candidate(lay: Layout, z: np.ndarray) -> Candidate:
-    """Decision vector -> candidate (SI)."""
-    z = np.asarray(z, dtype=float).ravel()
-    i = 0
-    pre = lay.fixed.pretension
-    if lay.free_pretension:
-        pre = z[0] * 1e3
-        i = 1
-    timing = dict(lay.fixed.timing)
-    if lay.free_timing:
-        for n in lay.moving:
-            d = abs(lay_distance(lay, n))
-            timing[n] = (z[i], *limits_from_phases(d, z[i + 1], z[i + 2], z[i + 3]))
-            i += 4
-    return Candidate(pre, timing)
-
-
-def lay_distance(lay: Layout, name: str) -> float:
-    """Length of a link's move [rad or m] (kept with the layout's fixed candidate)."""
-    return lay.distances[name]
-
-
-class _Simulation(ca.Callback):
-    """[peak_kN, slide_mm, min_wheel_load_kN] of z, with an exact Jacobian."""
-
-    def __init__(self, ev: Evaluator, lay: Layout, counter: dict[str, int],
-                 progress: Any = None, observer: Any = None) -> None:
-        ca.Callback.__init__(self)
-        self.ev, self.lay, self.counter, self.progress = ev, lay, counter, progress
-        self.observer = observer
-        self._cache: tuple[np.ndarray, Run] | None = None
-        self.construct("simulation", {"enable_fd": False})
-
-    def get_n_in(self) -> int:
-        return 1
-
-    def get_n_out(self) -> int:
-        return 1
-
-    def get_sparsity_in(self, i: int) -> ca.Sparsity:
-        return ca.Sparsity.dense(len(self.lay.names), 1)
-
-    def get_sparsity_out(self, i: int) -> ca.Sparsity:
-        return ca.Sparsity.dense(3, 1)
-
-    def run(self, z: np.ndarray) -> Run:
-        z = np.asarray(z, dtype=float).ravel()
-        if self._cache is None or not np.array_equal(self._cache[0], z):
-            self.counter["simulations"] += 1
-            self._cache = (z.copy(), self.ev.run(candidate(self.lay, z)))
-            if self.observer is not None:
-                self.observer(z, self._cache[1])
-            if self.progress is not None:
-                self.progress(self.counter["simulations"], self._cache[1].measures)
-        return self._cache[1]
-
-    def eval(self, arg: list) -> list:
-        m = self.run(arg[0]).measures
-        return [ca.DM([m["peak_kN"], m["slide_mm"], m["min_wheel_load_kN"]])]
-
-    def has_jacobian(self) -> bool:
-        return True
-
-    def get_jacobian(self, name: str, inames: list, onames: list, opts: dict) -> ca.Function:
-        self._jac = _SimulationJacobian(name, self)
-        return self._jac
-
-
-class _SimulationJacobian(ca.Callback):
-    def __init__(self, name: str, sim: _Simulation) -> None:
-        ca.Callback.__init__(self)
-        self.sim = sim
-        self._cache: tuple[np.ndarray, np.ndarray] | None = None
-        self.construct(name, {})
-
-    def get_n_in(self) -> int:
-        return 2
-
-    def get_n_out(self) -> int:
-        return 1
-
-    def get_sparsity_in(self, i: int) -> ca.Sparsity:
-        return ca.Sparsity.dense(len(self.sim.lay.names), 1) if i == 0 else ca.Sparsity(3, 1)
-
-    def get_sparsity_out(self, i: int) -> ca.Sparsity:
-        return ca.Sparsity.dense(3, len(self.sim.lay.names))
-
-    def eval(self, arg: list) -> list:
-        z = np.asarray(arg[0], dtype=float).ravel()
-        # IPOPT asks for the objective's gradient and the constraints' Jacobian at the same
-        # point; both come from this one Jacobian: compute it once per point.
-        if self._cache is None or not np.array_equal(self._cache[0], z):
-            self._cache = (z.copy(), self._jacobian(z))
-        return [ca.DM(self._cache[1])]
-
-    def _jacobian(self, z: np.ndarray) -> np.ndarray:
-        lay, ev = self.sim.lay, self.sim.ev
-        run = self.sim.run(z)
-        cand = candidate(lay, z)
-        jac = np.zeros((3, len(lay.names)))
-        self.sim.counter["gradients"] += 1
-        g_s, g_p = ev.gradients(cand, run, with_pretension=lay.free_pretension)
-        c = 0
-        if lay.free_pretension:
-            jac[:, 0] = g_s * 1e3  # per kN
-            c = 1
-        if lay.free_timing:
-            for n in lay.moving:
-                i = LINK_NAMES.index(n) * 6
-                dpz = _limits_jacobian(lay.distances[n], *z[c + 1 : c + 4])
-                jac[:, c : c + 4] = g_p[:, i : i + 4] @ dpz
-                c += 4
-        return jac
-
-
 def _analytic_constraints(site: Site, lay: Layout, z: ca.MX) -> tuple[list, list, list, list]:
     """Cycle time (linear in the phases), machine limits and ordering rules, as MX of z."""
     exprs, lo, hi, names = [], [], [], []
     starts, ends = {}, {}
-    i = 1 if lay.free_pretension else 0
+    i = lay.first_timing
     for n in LINK_NAMES:
         lim = site.links[n]
         d = lay.distances[n]
@@ -428,21 +228,9 @@ def check_statics(site: Site, ev: Evaluator) -> tuple[float, np.ndarray]:
 
 
 def end_pose_wheel_loads(site: Site, ev: Evaluator) -> np.ndarray:
-    """Wheel loads [kN] at rest with the crane in the task's end pose."""
-    return _static_wheel_loads(ev, np.array([site.links[n].end for n in LINK_NAMES] + [0.0] * 8))
-
-
-def _static_wheel_loads(ev: Evaluator, u: np.ndarray) -> np.ndarray:
-    """Wheel loads [kN] of the machine at rest in pose ``u`` (no slip)."""
-    from anchorsim.model.statics import initial_state
-
-    # Friction high enough that nothing slips: only the normal loads matter here.
-    p = ev.params.replace(wheel_friction=2.0)
-    init = initial_state(ev.model, p, u)
-    y = np.asarray(ev.model.outputs(init.x0, u, init.p)).ravel()
-    idx = [ev.model.output_names.index(f"wheel{k + 1}_load_N") for k in range(6)]
-    # A lifted wheel: report how far it would have to be pulled down, as a negative load.
-    return np.minimum(y[idx] / 1e3, ev.tyre_loads_kN(init.x0))
+    """Wheel loads [kN] at rest with the crane in the task's end pose (negative: lifted)."""
+    u = np.array([site.links[n].end for n in LINK_NAMES] + [0.0] * 8)
+    return static_wheel_loads(ev.model, ev.params, u) / 1e3
 
 
 def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
@@ -476,7 +264,7 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
                                                        extra_lo)))])
     incumbent = _Incumbent(ca.Function("analytic", [z], [ca.vertcat(*extra_g)]), lbg, ubg,
                            scale)
-    sim = _Simulation(ev, lay, counter, progress, incumbent)
+    sim = SimulationCallback(ev, lay, counter, progress, incumbent)
     y = sim(z)
     g = ca.vertcat(y[0], y[1], y[2], *extra_g)
     opts = {

@@ -294,3 +294,25 @@ def test_a_duration_longer_than_the_plan_keeps_the_crane_still():
     for link in ("column_q_deg", "boom_q_deg", "handle_q_deg"):
         assert np.ptp(after[link]) == 0.0
     assert after["operational_force_kN"].std() < 1e-9  # no crane acceleration after 8 s
+
+
+def test_the_parameter_vector_holds_exactly_what_the_equations_read():
+    """Each entry of the compiled parameter vector changes some output, statics or mass
+    point expression; the keys kept out of it (descriptive or initial-state only) are
+    those ``in_model = False`` names."""
+    from anchorsim.model.harvester import INTERNAL_KEYS, build_model
+    from anchorsim.model.parameters import DEFINITIONS, MODEL_KEYS
+
+    model = build_model()
+    names = (*MODEL_KEYS, *INTERNAL_KEYS)
+    read = np.zeros(len(names), dtype=bool)
+    for fn in (model.outputs, model.statics, model.mass_points, model.energy):
+        f = fn.expand() if fn.is_a("MXFunction") else fn
+        args = [ca.SX.sym(f.name_in(j), f.sparsity_in(j)) for j in range(f.n_in())]
+        p = args[f.index_in("p")]
+        deps = ca.vertcat(*[ca.vec(o) for o in f.call(args)])
+        read |= np.array(ca.DM(ca.jacobian(deps, p).sparsity(), 1).full().any(axis=0),
+                         dtype=bool)
+    assert [n for n, r in zip(names, read, strict=True) if not r] == []
+    assert {d.key for d in DEFINITIONS if not d.in_model} == {"pretension_kN",
+                                                              "rope_diameter_mm"}

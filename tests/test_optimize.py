@@ -38,7 +38,7 @@ def test_exported_plan_resolves_to_the_optimisers_phases():
               "boom": (0.1, 9 * DEG, 9 * DEG, 15 * DEG),
               "handle": (3.3, 18 * DEG, 12 * DEG, 10 * DEG),
               "telescope": (1.5, 0.15, 0.1, 0.15)}
-    plan = export_plan(site, Candidate(12e3, timing))
+    plan = export_plan(site, Candidate(12.0, timing))
     for n in LINK_NAMES:
         lim = site.links[n]
         tr = trapezoid(timing[n][0], abs(lim.end - lim.start), *timing[n][1:])
@@ -60,7 +60,7 @@ def short_evaluator():
 @pytest.mark.parametrize("measure", ["peak_kN", "slide_mm", "min_wheel_load_kN"])
 def test_gradients_match_finite_differences(short_evaluator, measure):
     ev, timing = short_evaluator
-    cand = Candidate(18e3, timing)
+    cand = Candidate(18.0, timing)
     run = ev.run(cand)
     g_all, gp_all = ev.gradients(cand, run)  # one adjoint sweep, every measure
     r = ev.MEASURES.index(measure)
@@ -73,13 +73,13 @@ def test_gradients_match_finite_differences(short_evaluator, measure):
             x = list(t[link])
             x[j] += sgn * h
             t[link] = tuple(x)
-            vals.append(ev.run(Candidate(18e3, t)).measures[measure])
+            vals.append(ev.run(Candidate(18.0, t)).measures[measure])
         fd = (vals[0] - vals[1]) / (2 * h)
         ad = g_p[LINK_NAMES.index(link) * 6 + j]
         assert ad == pytest.approx(fd, rel=2e-3, abs=1e-6 * max(1.0, abs(fd))), (link, j)
-    d = 20.0
-    fd_s = (ev.run(Candidate(18e3 + d, timing)).measures[measure]
-            - ev.run(Candidate(18e3 - d, timing)).measures[measure]) / (2 * d)
+    d = 0.02  # kN
+    fd_s = (ev.run(Candidate(18.0 + d, timing)).measures[measure]
+            - ev.run(Candidate(18.0 - d, timing)).measures[measure]) / (2 * d)
     assert g_s == pytest.approx(fd_s, rel=1e-2, abs=1e-9)
 
 
@@ -184,7 +184,8 @@ def test_pretension_only_optimum_is_reproduced_by_its_exported_plan(tmp_path, ca
 def test_ordering_rules_and_cycle_time_become_constraints(tmp_path):
     import casadi as ca
 
-    from anchorsim.optimize.nlp import _analytic_constraints, layout
+    from anchorsim.optimize.decision import layout
+    from anchorsim.optimize.nlp import _analytic_constraints
 
     p = tmp_path / "site.toml"
     p.write_text("base = 'paper-fit'\n[task]\ncycle_time_s = 9\n[[task.rule]]\n"
@@ -221,13 +222,13 @@ def test_the_example_site_file_loads():
 
 
 def test_limits_from_phases_and_their_jacobian():
-    from anchorsim.optimize.nlp import _limits_jacobian, limits_from_phases
+    from anchorsim.optimize.decision import limits_from_phases, limits_jacobian
 
     d, ph = 0.9, np.array([1.2, 0.7, 0.4])
     v, a, b = limits_from_phases(d, *ph)
     tr = trapezoid(0.0, d, v, a, b)  # Ruckig's phases for these limits are these phases
     assert (tr.acceleration_time, tr.steady_time, tr.braking_time) == pytest.approx(tuple(ph))
-    jac = _limits_jacobian(d, *ph)
+    jac = limits_jacobian(d, *ph)
     for j in range(3):
         h = np.zeros(3)
         h[j] = 1e-7
