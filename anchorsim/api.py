@@ -10,6 +10,7 @@ from anchorsim.model.judge import Requirements, judge
 from anchorsim.model.parameters import ParameterSet
 from anchorsim.model.simulation import DEFAULT_DT, SimulationResult
 from anchorsim.model.simulation import simulate as _simulate
+from anchorsim.report import format_summary
 from anchorsim.trajectories import MotionPlan, load_plan, plan_to_dict
 
 from .output import atomic_output_dir, check_output_dir, progress_bar, provenance, write_json
@@ -156,59 +157,12 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
     return res
 
 
-def format_summary(report: dict[str, Any]) -> str:
-    """A few lines a forestry engineer reads first."""
-    t, v = report["rope_tension_kN"], report["verdict"]
-    req, failed = v["requirements"], set(v["failed"])
-    init = report["initial_state"]
-    moved = abs(init["settled_slide_mm"]) + abs(report["harvester_slide_mm"])
-    lines = [
-        f"rope tension   min {t['min']:.2f}  mean {t['mean']:.2f}  max {t['max']:.2f} kN "
-        f"(initial {init['rope_tension_kN']:.2f} kN"
-        + (", pre-tension below the static need: friction at its limit" if init[
-            "friction_saturated"] else "") + ")",
-        f"rope margin    n_r,min  = {report['rope_safety_factor']['min']:.2f} "
-        f"(required {req['rope_safety_factor']:g}) "
-        f"{'NOT MET' if 'rope' in failed else 'ok'}",
-        f"anchor margin  n_at,min = {report['anchor_safety_factor']['min']:.2f} "
-        f"(required {req['anchor_safety_factor']:g}) "
-        f"{'NOT MET' if 'anchor' in failed else 'ok'}",
-        f"harvester moves {moved:.1f} mm along the slope (tolerance "
-        f"{req['slide_tolerance_mm']:g} mm); smallest wheel load "
-        f"{report['min_wheel_load_kN']:.2f} kN (required "
-        + ("none: lift-off allowed" if req["allow_wheel_lift_off"] else
-           f"{req['min_wheel_load_kN']:g} kN") + ")",
-        *([f"TIPPED OVER: {report['tip_over']['description']} (the run stops there)"]
-          if report.get("tip_over") else []),
-        "verdict: " + ("SAFE" if v["safe"] else "UNSAFE: " + "; ".join(v["reasons"])),
-    ]
-    return "\n".join(lines)
-
-
-def run_modes(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
-              max_hz: float = 300.0) -> str:
-    """Modal table of the linearised model and the RK4 step bound, as text."""
-    import numpy as np
-
-    from anchorsim.model.modes import parked_modes, rk4_amplification
+def run_modes(params: ParameterSet, plan: MotionPlan | str):
+    """Modes of the model linearised at the initial equilibrium (crane in the plan's
+    start pose): a ``model.modes`` modal analysis."""
+    from anchorsim.model.modes import parked_modes
     from anchorsim.model.simulation import compiled_integrator, parked_inputs
 
     plan = plan if isinstance(plan, MotionPlan) else load_plan(plan)
     model, _ = compiled_integrator()
-    _, _, modal = parked_modes(model, params, parked_inputs(plan))
-    lines = [f"Modes of '{params.name}' at {params['slope_percent']:.1f} % slope, linearised at "
-             "the initial equilibrium (crane in the plan's start pose)",
-             f"{'f [Hz]':>9} {'zeta':>6}  dominant coordinates (share)"]
-    for m in modal.modes:
-        if 0 < m.frequency_hz <= max_hz:
-            dom = ", ".join(f"{n} {s:.0%}" for n, s in m.dominant if s >= 0.05)
-            lines.append(f"{m.frequency_hz:9.3f} {m.damping_ratio:6.3f}  {dom}")
-    bound = modal.rk4_step_bound()
-    worst = float(np.max(rk4_amplification(dt * np.append(modal.eigenvalues,
-                                                          -modal.fastest_rate))))
-    lines.append(f"fastest rate {modal.fastest_rate:.4g} 1/s (incl. slip relaxation "
-                 f"{1 / params['friction_relaxation_time_s']:.4g} 1/s)")
-    lines.append(f"RK4 stability bound: dt <= {bound:.3g} s; dt = {dt:g} s is "
-                 + ("stable" if dt <= bound else "UNSTABLE")
-                 + f" (largest |R(h lambda)| = {worst:.6f})")
-    return "\n".join(lines)
+    return parked_modes(model, params, parked_inputs(plan))[2]

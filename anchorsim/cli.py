@@ -34,7 +34,6 @@ from .errors import (
 
 if TYPE_CHECKING:
     from anchorsim.model.parameters import ParameterSet
-    from anchorsim.trajectories import MotionPlan
 
 log = logging.getLogger("anchorsim")
 
@@ -83,6 +82,8 @@ def plan(plan_name: str, rate_hz: float, out_dir: Path, no_plots: bool) -> None:
     from .output import atomic_output_dir
 
     motion = load_plan(plan_name)
+    from .report import format_phase_table
+
     click.echo(format_phase_table(motion))
     frame = setpoints_frame(motion, rate_hz)
     with atomic_output_dir(out_dir) as tmp:
@@ -137,51 +138,19 @@ _REQUIREMENT_OPTIONS = (
 )
 
 
-def _config_data(config: str | None) -> tuple[dict, Path | None]:
-    """The parsed TOML of a config or site file (empty for a built-in set)."""
-    import tomllib
+def _run_config(config: str | None):
+    """The run a --config names (``config.load_run_config``: the file is read once)."""
+    from .config import load_run_config
 
-    if config is None or not str(config).endswith(".toml") or not Path(config).is_file():
-        return {}, None
-    try:
-        return tomllib.loads(Path(config).read_text(encoding="utf-8")), Path(config).parent
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-        return {}, None  # load_parameters reports it with the file's name
+    return load_run_config(config)
 
 
-def _file_requirements(config: str | None):
-    """A config file's [requirements] (one language with site files), else the defaults."""
-    from anchorsim.model.judge import Requirements
-    from anchorsim.optimize.site import site_requirements
+def _plan(plan_name: str | None, run):
+    """--plan, else the config's task plan (a ``MotionPlan``)."""
+    from anchorsim.trajectories import MotionPlan, load_plan
 
-    data, _ = _config_data(config)
-    return site_requirements(data, str(config)) if data else Requirements()
-
-
-def _plan_name(plan_name: str | None, config: str | None) -> str:
-    """--plan, else the config file's [task] plan (relative to the file), else 'paper'."""
-    if plan_name is not None:
-        return plan_name
-    data, base_dir = _config_data(config)
-    name = data.get("task", {}).get("plan", "paper")
-    if isinstance(name, str) and name.endswith(".json") and base_dir is not None:
-        return str(base_dir / name)
-    return name if isinstance(name, str) else "paper"
-
-
-def _duration(duration: float | None, config: str | None) -> float | None:
-    """--duration, else a site file's task horizon (cycle plus settling time, as the
-    optimiser judges it), else None (the plan's)."""
-    if duration is not None:
-        return duration
-    data, base_dir = _config_data(config)
-    if "task" not in data:
-        return None
-    from anchorsim.optimize.site import task_plan
-
-    task = data["task"]
-    cycle = task.get("cycle_time_s", task_plan(data, base_dir).total_duration)
-    return float(cycle) + float(task.get("settle_time_s", 2.0))
+    plan = plan_name or run.plan
+    return plan if isinstance(plan, MotionPlan) else load_plan(plan)
 
 
 def requirement_options(f):
@@ -198,7 +167,12 @@ def requirement_options(f):
                                              "allow_wheel_lift_off")}
         # Defaults from the site or config file the command reads (one language).
         site_file = kwargs.get("site_file")
-        base = _file_requirements(str(site_file) if site_file else kwargs.get("config"))
+        if site_file:
+            from anchorsim.optimize import load_site
+
+            base = load_site(site_file).requirements
+        else:
+            base = _run_config(kwargs.get("config")).requirements
         try:
             req = dataclasses.replace(base, **{k: v for k, v in given.items()
                                                if v is not None})
@@ -217,11 +191,9 @@ SCHEDULER_OPTION = click.option(
     help="Use an existing Dask scheduler (e.g. tcp://host:8786) instead.")
 
 
-def _parameters(config: str | None, slope: float | None,
+def _parameters(params: ParameterSet, slope: float | None,
                 pretension: float | None) -> ParameterSet:
-    from anchorsim.model.parameters import load_parameters
-
-    params = load_parameters(config)
+    """The config's parameters with the command line's slope and pre-tension."""
     changes = {k: v for k, v in (("slope_percent", slope), ("pretension_kN", pretension))
                if v is not None}
     return params.replace(source="command line", **changes) if changes else params
@@ -256,9 +228,11 @@ def simulate(config: str | None, plan_name: str, slope: float | None,
     """
     from .api import run_simulation
 
-    params = _parameters(config, slope, pretension)
-    run_simulation(params, _plan_name(plan_name, config), dt=dt,
-                   duration=_duration(duration, config), out_dir=out_dir,
+    run = _run_config(config)
+    params = _parameters(run.params, slope, pretension)
+    run_simulation(params, plan_name or run.plan, dt=dt,
+                   duration=duration if duration is not None else run.duration_s,
+                   out_dir=out_dir,
                    plots=not no_plots, csv_rate=csv_rate, requirements=requirements,
                    fail_unsafe=fail_unsafe, echo=click.echo)
 
@@ -279,9 +253,12 @@ def modes(config: str | None, plan_name: str, slope: float | None, pretension: f
     for the time step.
     """
     from .api import run_modes
+    from .report import format_modes
 
-    params = _parameters(config, slope, pretension)
-    click.echo(run_modes(params, _plan_name(plan_name, config), dt=dt, max_hz=max_hz))
+    run = _run_config(config)
+    params = _parameters(run.params, slope, pretension)
+    modal = run_modes(params, plan_name or run.plan)
+    click.echo(format_modes(params, modal, dt=dt, max_hz=max_hz))
 
 
 @cli.command(context_settings={"ignore_unknown_options": False})
@@ -312,9 +289,9 @@ def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
     """
 
     from anchorsim.model.parameters import ParameterError
-    from anchorsim.trajectories import load_plan
 
     from .output import progress_bar
+    from .report import format_sweep
     from .sweeps import parse_axis, run_sweep
 
     if workers is not None and scheduler is not None:
@@ -323,19 +300,14 @@ def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
         raise ParameterError(
             f"sweep: expected pairs PARAM START:STOP:STEP, got {' '.join(axes)}")
     parsed = [parse_axis(axes[i], axes[i + 1]) for i in range(0, len(axes), 2)]
-    params = _parameters(config, None, None)
-    motion = load_plan(_plan_name(plan_name, config))
+    run = _run_config(config)
+    params, motion = run.params, _plan(plan_name, run)
     with progress_bar("sweep", "point") as progress:
         res = run_sweep(parsed, params, motion, out_dir=out_dir, dt=dt, duration=duration,
                         workers=workers, scheduler=scheduler, progress=progress,
                         plots=not no_plots, requirements=requirements)
-    bad = (res.table["status"] != "ok").sum()
-    click.echo(res.table.drop(columns=["elapsed_s"]).to_string(
-        index=False, float_format=lambda v: f"{v:.3g}"))
-    for k in res.knees:
-        others = ", ".join(f"{n} = {v:g}" for n, v in k.items() if n != "knee_slope_percent")
-        click.echo(f"knee: the rope holds the machine above {k['knee_slope_percent']:.1f} % "
-                   f"slope{' (' + others + ')' if others else ''}")
+    bad = (~res.table["computed"].astype(bool)).sum()
+    click.echo(format_sweep(res.table, res.knees))
     click.echo(f"wrote {out_dir}/sweep.csv ({len(res.table)} points, {bad} failed)")
 
 
@@ -367,15 +339,14 @@ def envelope(config: str | None, plan_name: str, slopes: str,
     safe region, marking whether the rope margin, the anchor margin or sliding limits.
     """
 
-    from anchorsim.trajectories import load_plan
 
     from .envelope import run_envelope
     from .sweeps import parse_axis
 
     if workers is not None and scheduler is not None:
         raise click.UsageError("give either --workers or --scheduler, not both")
-    params = _parameters(config, None, None)
-    motion = load_plan(_plan_name(plan_name, config))
+    run = _run_config(config)
+    params, motion = run.params, _plan(plan_name, run)
     run_envelope(params, motion, requirements, parse_axis("slope_percent", slopes),
                  parse_axis("pretension_kN", pretensions), out_dir=out_dir, dt=dt,
                  duration=duration, workers=workers, scheduler=scheduler,
@@ -427,31 +398,6 @@ def optimize(site_file: Path | None, config: str | None, pretension_only: bool,
     site = dataclasses.replace(site, requirements=requirements)  # options override the file
     run_optimization(site, mode, out_dir, plots=not no_plots, max_iter=max_iter,
                      echo=click.echo)
-
-
-def format_phase_table(motion: MotionPlan) -> str:
-    """Resolved phases per link, with Tab. 2's printed values beside them."""
-    from anchorsim.trajectories.reference import TAB2_PRINTED
-
-    head = (f"{'link':<10} {'start [s]':>9} {'accel [s]':>15} {'steady [s]':>10} "
-            f"{'brake [s]':>15} {'end [s]':>15} {'peak speed':>12}")
-    lines = [f"Plan '{motion.name}': resolved by Ruckig (Tab. 2 as printed in brackets)", head]
-    for row in motion.phase_table():
-        ref = TAB2_PRINTED[row["link"]] if motion.name == "paper" else None
-
-        def cell(key: str, row: dict = row, ref: dict | None = ref) -> str:
-            mine = f"{row[key]:.3f}"
-            return f"{mine} ({ref[key]:.1f})" if ref else mine
-
-        speed_key = next(k for k in row if k.startswith("peak_speed"))
-        unit = speed_key.removeprefix("peak_speed_").replace("_s", "/s")
-        lines.append(
-            f"{row['link']:<10} {row['start_time_s']:>9.3f} {cell('acceleration_s'):>15} "
-            f"{row['steady_s']:>10.3f} {cell('braking_s'):>15} {cell('end_time_s'):>15} "
-            f"{row[speed_key]:>7.3f} {unit}"
-        )
-    lines.append(f"operation lasts {motion.total_duration:.3f} s")
-    return "\n".join(lines)
 
 
 def _terminate(signum: int, frame: object) -> None:

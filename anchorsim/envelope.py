@@ -19,6 +19,7 @@ import pandas as pd
 from anchorsim.model.judge import Requirements
 from anchorsim.model.parameters import ParameterSet
 from anchorsim.model.simulation import DEFAULT_DT
+from anchorsim.report import format_envelope
 from anchorsim.trajectories import MotionPlan
 
 from .sweeps import SweepAxis, row_verdict, run_point, run_sweep
@@ -211,23 +212,3 @@ def run_envelope(params: ParameterSet, plan: MotionPlan, req: Requirements,
     return record
 
 
-def format_envelope(params: ParameterSet, record: dict[str, Any]) -> str:
-    """What the envelope command prints."""
-    v = record["verdict"]
-    lines = [f"the setup itself ({params['slope_percent']:g} % slope, "
-             f"{params['pretension_kN']:g} kN): "
-             + ("SAFE" if v["safe"] else "UNSAFE: " + "; ".join(v["reasons"]))]
-    s = record["max_safe_slope_percent"]
-    if s is None or (isinstance(s, float) and math.isnan(s)):
-        lines.append(f"not safe even on level ground: {', '.join(record['limited_by'])}")
-    else:
-        lines.append(f"largest safe slope at {params['pretension_kN']:g} kN pre-tension: "
-                     f"{s:.1f} % (+-{record['tolerance_percent'] / 2:g}); "
-                     + (f"above it: {', '.join(record['limited_by'])}"
-                                       if record["limited_by"] else "safe over the whole range"))
-    if "map_boundary" in record:
-        lines.append(pd.DataFrame(record["map_boundary"]).to_string(
-            index=False, float_format=lambda x: f"{x:.1f}"))
-    if "note" in record:
-        lines.append(f"note: {record['note']}")
-    return "\n".join(lines)

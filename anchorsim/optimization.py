@@ -9,12 +9,12 @@ from typing import Any
 
 import numpy as np
 
-from anchorsim.model import anchor_tree
 from anchorsim.model.judge import judge
 from anchorsim.model.simulation import DEFAULT_DT, SimulationResult, simulate
 from anchorsim.optimize import InfeasibleSiteError, Optimum, Site, optimize_site
 from anchorsim.optimize.evaluate import BETA_KN
 from anchorsim.optimize.profiles import SMOOTHING_WIDTH
+from anchorsim.report import format_optimum
 from anchorsim.trajectories import LINKS, MotionPlan, dumps_plan, plan_to_dict, setpoints_frame
 
 from . import __version__
@@ -156,6 +156,25 @@ def after_the_moves(site: Site, check: SimulationResult) -> dict[str, float] | N
     }
 
 
+def _advice(site: Site, opt: Optimum, kf: dict[str, Any]) -> dict[str, str]:
+    """Per judge criterion, what the site would need for the optimum to meet it."""
+    req, peak = site.requirements, kf["rope_tension_max_kN"]
+    return {
+        "tip_over": "no timing within the cycle time keeps the machine upright; a longer "
+                    "cycle time or another task is needed",
+        "rope": f"a rope with a breaking force of at least {req.rope_safety_factor * peak:.1f}"
+                " kN is needed",
+        "anchor": f"an anchor resisting at least {req.anchor_safety_factor * peak:.1f} kN, or "
+                  "a second anchor, is needed",
+        "slide": "a larger tolerance, more pre-tension (with an anchor that takes it) or a "
+                 "longer cycle time would be needed",
+        "wheel_load": f"at rest in the task's end pose the lightest wheel carries "
+                      f"{opt.extra['end_pose_min_wheel_load_kN']:.1f} kN, so the motion must "
+                      "stay within that: give the task a longer cycle time, change its end "
+                      "pose, or accept lift-off (allow_wheel_lift_off = true)",
+    }
+
+
 def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
                    base: SimulationResult) -> dict[str, Any]:
     """optimum.json content (figures over the cycle and the settling time after it)."""
@@ -176,31 +195,14 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
             f"max_braking_{info.unit}_s2": m.max_braking * k,
             f"peak_speed_{info.unit}_s": prof.peak_speed * k,
         }
-    diagnosis = []
+    # The judge has the last word (what simulate would say of this plan); the diagnosis
+    # adds to each failed criterion what would be needed to meet it.
     verdict = judge({**kf, "tip_over_description": check.tipped.describe()
                      if check.tipped else None}, req)
-    if check.tipped:
-        diagnosis.append(f"{check.tipped.describe()} with this plan")
-    limit = opt.peak_limit_kN
-    if kf["rope_tension_max_kN"] > limit * 1.001:
-        anchor = anchor_tree.capacity_kN(site.params.values) / req.anchor_safety_factor
-        rope = site.params["rope_breaking_force_kN"] / req.rope_safety_factor
-        which = "anchor" if anchor < rope else "rope"
-        if which == "anchor":
-            diagnosis.append(
-                f"anchor margin at best {kf['anchor_safety_factor_min']:.2f} < "
-                f"{req.anchor_safety_factor:g}: an anchor resisting at least "
-                f"{req.anchor_safety_factor * kf['rope_tension_max_kN']:.1f} kN, or a second "
-                "anchor, is needed")
-        else:
-            diagnosis.append(f"rope margin at best {kf['rope_safety_factor_min']:.2f} < "
-                             f"{req.rope_safety_factor:g}")
-    moved = abs(kf["initial_slide_mm"]) + abs(kf["harvester_slide_mm"])
-    if moved > req.slide_tolerance_mm * 1.01:
-        diagnosis.append(f"the harvester moves {moved:.1f} mm along the slope at best "
-                         f"(> {req.slide_tolerance_mm:g} mm): a tolerance of {moved:.1f} mm, "
-                         "more pre-tension (with an anchor that takes it) or a longer cycle "
-                         "time would be needed")
+    advice = _advice(site, opt, kf)
+    diagnosis = [f"{reason} {'with the best plan found' if c == 'tip_over' else 'at best'}"
+                 + (f": {advice[c]}" if c in advice else "")
+                 for c, reason in zip(verdict.failed, verdict.reasons, strict=True)]
     # The exported plan against every ordering rule of the site (a violation is an error
     # in the diagnosis, never a plan written as if it were fine).
     starts = {n: v["start_time_s"] for n, v in links.items()}
@@ -214,16 +216,6 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
         if link["end_time_s"] > site.cycle_time * (1 + 1e-6):
             diagnosis.append(f"{n} reaches its target only at {link['end_time_s']:.2f} s "
                              f"(cycle time {site.cycle_time:g} s)")
-    if not req.allow_wheel_lift_off and kf["min_wheel_load_kN"] < req.min_wheel_load_kN:
-        diagnosis.append(f"a wheel unloads to {kf['min_wheel_load_kN']:.3g} kN "
-                         f"(< {req.min_wheel_load_kN:g} kN) at best; at rest in the task's end "
-                         f"pose the lightest wheel carries "
-                         f"{opt.extra['end_pose_min_wheel_load_kN']:.1f} kN, so the motion "
-                         "must stay within that: give the task a longer cycle time, change its "
-                         "end pose, or accept lift-off (allow_wheel_lift_off = true)")
-    if not verdict.safe and not diagnosis:
-        # The judge has the last word: what simulate would say of this plan.
-        diagnosis.append("the re-simulated optimum fails: " + "; ".join(verdict.reasons))
     if not opt.success and not diagnosis:
         diagnosis.append("the best point found misses a requirement inside the optimiser "
                          "(0.5 ms step): a machine limit, an ordering rule, or the slide or "
@@ -240,7 +232,7 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
         "pretension_kN": opt.candidate.pretension_kN,
         "peak_rope_tension_kN": kf["rope_tension_max_kN"],
         "baseline_peak_rope_tension_kN": bf["rope_tension_max_kN"],
-        "peak_allowed_kN": limit,
+        "peak_allowed_kN": opt.peak_limit_kN,
         "rope_safety_factor": kf["rope_safety_factor_min"],
         "anchor_safety_factor": kf["anchor_safety_factor_min"],
         "required_rope_safety_factor": req.rope_safety_factor,
@@ -270,40 +262,6 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
         },
         "provenance": provenance(site_inputs(site)),
     }
-
-
-def format_optimum(r: dict[str, Any]) -> str:
-    """What a user reads first."""
-    s = r["solver"]
-    lines = [
-        f"status: {r['status']} ({s['ipopt_status']}, {s['iterations']} iterations, "
-        f"{s['simulations']} simulations, {s['wall_time_s']:.0f} s)",
-        f"pre-tension {r['pretension_kN']:.2f} kN; peak rope tension "
-        f"{r['peak_rope_tension_kN']:.2f} kN (baseline {r['baseline_peak_rope_tension_kN']:.2f} "
-        f"kN, allowed {r['peak_allowed_kN']:.2f} kN)",
-        f"margins: rope {r['rope_safety_factor']:.2f} (required "
-        f"{r['required_rope_safety_factor']:g}), anchor {r['anchor_safety_factor']:.2f} "
-        f"(required {r['required_anchor_safety_factor']:g}); slide "
-        f"{r['harvester_slide_mm']:.1f} mm (+{r['initial_slide_mm']:.1f} mm settling when "
-        f"parked); smallest wheel load {r['min_wheel_load_kN']:.1f} kN",
-        "active: " + (", ".join(s["active_constraints"]) or "none"),
-    ]
-    a = r.get("after_the_moves")
-    if a is not None:
-        lines.append(f"{a['duration_s']:g} s after the cycle (crane at rest): peak "
-                     f"{a['rope_tension_max_kN']:.2f} kN, smallest wheel load "
-                     f"{a['min_wheel_load_kN']:.1f} kN, slide {a['harvester_slide_mm']:.1f} mm")
-    lines += [
-        f"exported plan re-simulated at 0.1 ms: peak {r['reproduction']['resimulated_peak_kN']:.3f}"
-        f" kN vs {r['reproduction']['nlp_peak_kN']:.3f} kN in the optimiser "
-        f"({r['reproduction']['relative_difference']:+.2%})",
-    ]
-    for n, link in r["links"].items():
-        lines.append(f"  {n:<10} start {link['start_time_s']:6.3f} s  end {link['end_time_s']:6.3f}"
-                     f" s  accel {link['acceleration_s']:.3f}  steady {link['steady_s']:.3f}  "
-                     f"brake {link['braking_s']:.3f} s")
-    lines += [f"  ! {d}" for d in r["diagnosis"]]
-    return "\n".join(lines)
 
 
 def _plots(folder: Path, site: Site, opt: Optimum, check: SimulationResult,

@@ -13,7 +13,7 @@ if TYPE_CHECKING:
 
 def plot_sweep(res: SweepResult) -> Figure:
     """Max, mean and oscillation range of the rope tension, and the margins."""
-    df = res.table[res.table["status"] == "ok"]
+    df = res.table[res.table["computed"].astype(bool)]
     axes = [a for a in res.axes if len(a.values) > 1] or list(res.axes)
     if len(axes) == 1:
         return _curves(df, axes[0].name, res)

@@ -92,7 +92,8 @@ def sweep_points(axes: Iterable[SweepAxis]) -> list[dict[str, float]]:
 
 def run_point(params: ParameterSet, plan: MotionPlan, overrides: dict[str, float],
               dt: float, duration: float | None) -> dict[str, Any]:
-    """Simulate one point; returns its row (inputs, metrics, status). Never raises."""
+    """Simulate one point; returns its row (inputs, metrics, ``computed`` and ``error``: the
+    exception's type and message when it could not be computed). Never raises."""
     from anchorsim.model.simulation import simulate
 
     t0 = time.perf_counter()
@@ -101,18 +102,23 @@ def run_point(params: ParameterSet, plan: MotionPlan, overrides: dict[str, float
         res = simulate(params.replace(source="sweep", **overrides), plan, dt=dt,
                        duration=duration)
         row.update(res.key_figures())
-        row["status"] = "ok"
+        row["computed"], row["error"] = True, ""
     except Exception as exc:  # a failed point is recorded, the sweep goes on
         row.update(dict.fromkeys(METRICS, float("nan")))
-        row["status"] = f"error: {type(exc).__name__}: {exc}".replace("\n", " ")
+        row["computed"] = False
+        row["error"] = f"{type(exc).__name__}: {exc}".replace("\n", " ")
     row["elapsed_s"] = round(time.perf_counter() - t0, 3)
     return row
 
 
 def row_verdict(row: dict[str, Any], req: Requirements) -> Verdict:
     """The judge's verdict on a sweep row (a failed point: "not computed")."""
-    status = row.get("status", "ok")
-    return judge(row, req, error=None if status == "ok" else str(status))
+    return judge(row, req, error=None if _computed(row) else str(row.get("error")))
+
+
+def _computed(row: dict[str, Any]) -> bool:
+    """Whether a row (fresh, or read back from sweep.csv: "True"/True) was computed."""
+    return str(row.get("computed", True)).lower() == "true"
 
 
 def judged(table: pd.DataFrame, req: Requirements) -> pd.DataFrame:
@@ -183,7 +189,7 @@ def run_sweep(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan, *,
     ``limiting``, ``failed``, ``wheel_lift_off``."""
     points = sweep_points(axes)
     names = [a.name for a in axes]
-    columns = [*names, *METRICS, "status", "elapsed_s"]
+    columns = [*names, *METRICS, "computed", "error", "elapsed_s"]
     rows: list[dict[str, Any]] = []
     done: set[tuple[float, ...]] = set()
     csv_path = None
@@ -266,11 +272,15 @@ def _resumable_rows(out_dir: Path, meta: Path, csv_path: Path, definition: dict[
             pd.errors.EmptyDataError) as exc:
         raise ParameterError(f"{csv_path} is not a readable sweep table ({exc}); "
                              f"{what_to_do}") from None
-    missing = [c for c in (*names, "status") if c not in prev.columns]
+    missing = [c for c in (*names, "computed", "error") if c not in prev.columns]
     if missing:
         raise ParameterError(f"{csv_path} lacks the columns {', '.join(missing)}; "
                              f"{what_to_do}")
-    return [r for r in prev.to_dict("records") if _valid_row(r, names)]
+    rows = [r for r in prev.to_dict("records") if _valid_row(r, names)]
+    for r in rows:  # as a fresh row has them (CSV reads an empty error as NaN)
+        r["computed"] = _computed(r)
+        r["error"] = "" if r["computed"] else str(r["error"])
+    return rows
 
 
 def _valid_row(row: dict[str, Any], names: list[str]) -> bool:
@@ -280,11 +290,12 @@ def _valid_row(row: dict[str, Any], names: list[str]) -> bool:
             return False
     except (TypeError, ValueError):
         return False
-    status = row.get("status")
-    if status == "ok":
+    if str(row.get("computed")).lower() == "true":
         return all(isinstance(row.get(m), bool | np.bool_) or (
             _is_number(row.get(m)) and math.isfinite(float(row[m]))) for m in METRICS)
-    return isinstance(status, str) and status.startswith("error: ")
+    error = row.get("error")
+    return str(row.get("computed")).lower() == "false" and isinstance(error, str) and bool(
+        error.strip())
 
 
 def _is_number(v: Any) -> bool:

@@ -30,7 +30,7 @@ from functools import cache
 import casadi as ca
 
 from anchorsim.trajectories import CraneGeometry
-from anchorsim.trajectories.kinematics import head_position
+from anchorsim.trajectories.kinematics import crane_joints
 
 from . import anchor_tree
 from .coordinates import INDEX, NQ, NZ
@@ -124,18 +124,8 @@ def crane_points(theta: ca.SX, par: Callable[[str], ca.SX]
         l1=par("link_1_length_m"), l2=par("link_2_length_m"),
         l3=par("link_3_length_m"), l4=par("link_4_length_m"),
     )
-    tip = head_position(theta, geom)
-    q1, q2, q3, q4 = (theta[i] for i in range(4))
-    base = ca.vertcat(geom.base_x, geom.base_y, 0)
-    radial = ca.vertcat(ca.cos(q1), 0, ca.sin(q1))
-    up = ca.vertcat(0, 1, 0)
-    pivot = base + geom.l1 * up
-    d_boom = ca.cos(q2) * radial + ca.sin(q2) * up
-    d_handle = ca.cos(q2 + q3) * radial + ca.sin(q2 + q3) * up
-    elbow = pivot + geom.l2 * d_boom
-    wrist = elbow + geom.l3 * d_handle
-    rods = ((base, pivot), (pivot, elbow), (elbow, wrist),
-            (wrist, wrist + (geom.l4 + q4) * d_handle))
+    joints = crane_joints(theta, geom)
+    tip, base, pivot, rods = joints.tip, joints.base, joints.pivot, joints.rods()
     cg = sum((w * 0.5 * (a + b) for w, (a, b) in zip(LINK_MASS_FRACTIONS, rods, strict=True)),
              ca.SX.zeros(3))
 

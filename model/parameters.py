@@ -8,7 +8,9 @@ overrides any subset, starting from a built-in set (``base = "paper-fit"``).
 
 from __future__ import annotations
 
+import copy
 import difflib
+import functools
 import math
 import numbers
 import tomllib
@@ -284,6 +286,28 @@ def builtin(name: str) -> ParameterSet:
 SITE_TABLES: tuple[str, ...] = ("requirements", "optimize", "task", "links")
 
 
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The parsed TOML file at ``path`` (a fresh copy: callers may change it); a file is
+    read and parsed once per content (keyed by path, size and modification time), however
+    many layers of a command ask for it."""
+    path = Path(path)
+    try:
+        st = path.stat()
+    except OSError as exc:
+        raise ParameterError(f"{path}: cannot read ({exc.strerror})") from None
+    return copy.deepcopy(_parsed(path.resolve(), st.st_size, st.st_mtime_ns))
+
+
+@functools.lru_cache(maxsize=16)
+def _parsed(path: Path, size: int, mtime_ns: int) -> dict[str, Any]:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"{path}: not valid TOML ({exc})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ParameterError(f"{path}: cannot read ({exc})") from None
+
+
 def load_parameters(config: str | Path | None = None, _seen: tuple[Path, ...] = ()
                     ) -> ParameterSet:
     """A built-in set by name, or a TOML file of overrides (``None``: ``paper``).
@@ -304,12 +328,7 @@ def load_parameters(config: str | Path | None = None, _seen: tuple[Path, ...] = 
             f"'{config}' is neither a built-in parameter set ({', '.join(builtin_names())}) "
             "nor an existing TOML file"
         )
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"{path}: not valid TOML ({exc})") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ParameterError(f"{path}: cannot read ({exc})") from None
+    data = read_toml(path)
     resolved = path.resolve()
     if resolved in _seen:
         raise ParameterError(f"{path}: 'base' files refer to each other in a loop")

@@ -16,7 +16,7 @@ from .simulation import SimulationResult, oscillation_ranges
 WINDOWS = ((0.50, 0.55), (3.20, 3.25), (4.10, 4.15), (7.50, 7.55))
 
 
-def fig_forces(res: SimulationResult) -> Figure:
+def fig_forces(res: SimulationResult, req: Requirements | None = None) -> Figure:
     """Fig. 2: operational force on the head (components and modulus)."""
     df = res.frame()
     fig = Figure(figsize=(9, 4.5), layout="constrained")
@@ -60,7 +60,7 @@ def fig_rope_tension(res: SimulationResult, req: Requirements | None = None) -> 
     return fig
 
 
-def fig_displacements(res: SimulationResult) -> Figure:
+def fig_displacements(res: SimulationResult, req: Requirements | None = None) -> Figure:
     """Fig. S3-S5: tree, winch and head displacements, whole run and the paper's windows."""
     df = res.frame()
     rows = (("tree_mm", "anchor tree c.g. x [mm]"), ("winch_mm", "winch drum along rope [mm]"),
@@ -87,7 +87,7 @@ def fig_displacements(res: SimulationResult) -> Figure:
     return fig
 
 
-def fig_ranges(res: SimulationResult) -> Figure:
+def fig_ranges(res: SimulationResult, req: Requirements | None = None) -> Figure:
     """Fig. S6: histograms of oscillation ranges (differences of adjacent extrema, eqn. 16)."""
     df = res.frame()
     cols = (("rope_tension_kN", "rope tension [kN]"), ("head_x_mm", "head x [mm]"),
@@ -106,8 +106,10 @@ def fig_ranges(res: SimulationResult) -> Figure:
     return fig
 
 
-def fig_wheel_loads(res: SimulationResult) -> Figure:
-    """Wheel normal loads (lift-off where a load reaches zero)."""
+def fig_wheel_loads(res: SimulationResult, req: Requirements | None = None) -> Figure:
+    """Wheel normal loads (lift-off where a load reaches zero), with the smallest load
+    ``req`` demands (default ``Requirements()``) unless it allows lift-off."""
+    req = req or Requirements()
     df = res.frame()
     fig = Figure(figsize=(9, 4), layout="constrained")
     ax = fig.subplots()
@@ -115,6 +117,9 @@ def fig_wheel_loads(res: SimulationResult) -> Figure:
         ax.plot(df["time_s"], df[f"wheel{k}_load_kN"], lw=1.1,
                 label=f"wheel {k} (axle {(k + 1) // 2}, {'+z' if k % 2 else '-z'} side)")
     ax.axhline(0, color="k", lw=0.8)
+    if not req.allow_wheel_lift_off and req.min_wheel_load_kN > 0:
+        ax.axhline(req.min_wheel_load_kN, color="r", ls="--", lw=1,
+                   label=f"required minimum {req.min_wheel_load_kN:g} kN")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("normal load [kN]")
     ax.set_title("Wheel normal loads (0 = lifted off)")
@@ -137,7 +142,7 @@ def save_figures(res: SimulationResult, folder: Path, req: Requirements | None =
     """Write every figure into ``folder`` (limit lines from ``req``); the file names."""
     names = []
     for name, make in FIGURES.items():
-        fig = make(res, req) if make is fig_rope_tension else make(res)
+        fig = make(res, req)
         fig.savefig(folder / name, dpi=dpi)
         names.append(name)
     return names

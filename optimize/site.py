@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import difflib
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -49,6 +48,7 @@ from anchorsim.model.parameters import (
     ParameterError,
     ParameterSet,
     parameters_from_mapping,
+    read_toml,
     species_parameters,
 )
 from anchorsim.trajectories import LINK_BY_NAME, LINK_NAMES, MotionPlan, load_plan
@@ -215,12 +215,9 @@ def load_site(path: str | Path | None, base: str | None = None) -> Site:
     if path is None:
         return baseline_site(base or "paper")
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ParameterError(f"{path}: no such site file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"{path}: not valid TOML ({exc})") from None
+    if not path.is_file():
+        raise ParameterError(f"{path}: no such site file")
+    data = read_toml(path)
     if base is not None:
         data.setdefault("base", base)
     return site_from_mapping(data, source=str(path), base_dir=path.parent)
@@ -237,7 +234,9 @@ def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None =
     _only(opt, ("pretension_min_kN", "pretension_max_kN", "time_step_s"), f"{source} [optimize]")
     time_step = _num(opt.get("time_step_s", Site.time_step), f"{source} [optimize] time_step_s")
     lo = _num(opt.get("pretension_min_kN", 1.0), f"{source} [optimize] pretension_min_kN")
-    hi = _num(opt.get("pretension_max_kN", 40.0), f"{source} [optimize] pretension_max_kN")
+    # Default: up to 40 kN, or below the rope's breaking force for a weaker rope.
+    hi = _num(opt.get("pretension_max_kN", min(40.0, 0.9 * params["rope_breaking_force_kN"])),
+              f"{source} [optimize] pretension_max_kN")
     if hi <= lo or hi >= params["rope_breaking_force_kN"]:
         raise ParameterError(f"{source} [optimize]: need pretension_min_kN < pretension_max_kN "
                              f"< the rope's breaking force "

@@ -74,3 +74,23 @@ def test_the_optimisers_step_is_settable_and_checked_against_rk4s_bound(tmp_path
     p.write_text('base = "paper-fit"\n[optimize]\ntime_step_s = 0.01\n')
     with pytest.raises(UnstableStepError, match=r"\[optimize\] time_step_s"):
         site_evaluator(load_site(p))
+
+
+def test_a_config_file_is_read_once_per_content_and_its_task_sets_the_run(tmp_path):
+    from anchorsim.config import load_run_config
+    from anchorsim.model import parameters
+
+    f = tmp_path / "site.toml"
+    f.write_text('base = "paper-fit"\n[task]\ncycle_time_s = 9.5\nsettle_time_s = 1.5\n'
+                 '[requirements]\nrope_safety_factor = 3\n')
+    before = parameters._parsed.cache_info().misses
+    run = load_run_config(f)
+    load_run_config(f)
+    assert parameters._parsed.cache_info().misses == before + 1
+    assert run.duration_s == pytest.approx(11.0)
+    assert run.requirements.rope_safety_factor == 3 and run.params.name == "site"
+    f.write_text('base = "paper-fit"\n')  # new content: read again; no task, no horizon
+    run = load_run_config(f)
+    assert parameters._parsed.cache_info().misses == before + 2
+    assert run.duration_s is None and run.plan == "paper"
+    assert run.requirements.rope_safety_factor == 2.0

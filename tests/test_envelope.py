@@ -8,7 +8,7 @@ from anchorsim.model.parameters import load_parameters
 from anchorsim.sweeps import run_point
 from anchorsim.trajectories import load_plan
 
-OK = {"status": "ok", "rope_safety_factor_min": 5.0, "anchor_safety_factor_min": 3.0,
+OK = {"computed": True, "error": "", "rope_safety_factor_min": 5.0, "anchor_safety_factor_min": 3.0,
       "initial_slide_mm": 0.0, "harvester_slide_mm": 2.0, "min_wheel_load_kN": 3.0,
       "tipped_over": False}
 
@@ -22,7 +22,7 @@ def test_limits_names_each_failing_criterion():
     assert limits({**OK, "initial_slide_mm": 9.0}, req) == ["slide"]
     assert limits({**OK, "tipped_over": True, "min_wheel_load_kN": 0.0}, req) == [
         "tip_over", "wheel_load"]
-    assert limits({"status": "error: x"}, req) == ["not computed"]
+    assert limits({"computed": False, "error": "x"}, req) == ["not computed"]
 
 
 def test_bisection_brackets_the_largest_safe_slope():

@@ -67,9 +67,10 @@ def test_rows_stream_and_an_interrupted_sweep_resumes(tmp_path, monkeypatch):
 
 def test_a_failed_point_is_recorded_and_the_rest_go_on(tmp_path, monkeypatch):
     res = _tiny(tmp_path, monkeypatch, [], fail_at=50.0)
-    status = res.table.set_index("slope_percent")["status"]
-    assert status[40.0] == "ok" and status[60.0] == "ok"
-    assert status[50.0].startswith("error: RuntimeError: boom")
+    t = res.table.set_index("slope_percent")
+    assert t.loc[40.0, "computed"] and t.loc[60.0, "computed"]
+    assert not t.loc[50.0, "computed"] and t.loc[50.0, "error"].startswith("RuntimeError: boom")
+    assert t.loc[50.0, "limiting"] == "not computed" and not t.loc[50.0, "safe"]
 
 
 def test_a_different_sweep_into_the_same_folder_is_refused(tmp_path, capsys):

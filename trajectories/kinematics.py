@@ -50,17 +50,47 @@ class CraneGeometry:
     l4: float = 1.4
 
 
-def head_position(q: ca.SX | ca.MX, geometry: CraneGeometry) -> ca.SX | ca.MX:
-    """Head position in the harvester frame [m] for link coordinates ``q`` (rad, m)."""
+@dataclass(frozen=True)
+class CraneJoints:
+    """Positions along the chain in the harvester frame [m]: the column foot, the boom
+    pivot (``l1`` above it), the elbow (boom to handle), the wrist (handle to telescope)
+    and the tip (the head), and the chain's unit directions."""
+
+    base: ca.SX | ca.MX
+    pivot: ca.SX | ca.MX
+    elbow: ca.SX | ca.MX
+    wrist: ca.SX | ca.MX
+    tip: ca.SX | ca.MX
+    radial: ca.SX | ca.MX  # horizontal direction the column points in
+    boom: ca.SX | ca.MX  # along the boom
+    handle: ca.SX | ca.MX  # along the handle and telescope
+
+    def rods(self) -> tuple[tuple[ca.SX | ca.MX, ca.SX | ca.MX], ...]:
+        """Each link's ends: column, boom, handle, telescope."""
+        return ((self.base, self.pivot), (self.pivot, self.elbow), (self.elbow, self.wrist),
+                (self.wrist, self.tip))
+
+
+def crane_joints(q: ca.SX | ca.MX, geometry: CraneGeometry) -> CraneJoints:
+    """The whole kinematic chain for link coordinates ``q`` (rad, m): the one place the
+    crane's geometry is written (the head's motion and the model's link rods use it)."""
     g = geometry
     q1, q2, q3, q4 = q[0], q[1], q[2], q[3]
-    reach = g.l2 * ca.cos(q2) + (g.l3 + g.l4 + q4) * ca.cos(q2 + q3)
-    height = g.l1 + g.l2 * ca.sin(q2) + (g.l3 + g.l4 + q4) * ca.sin(q2 + q3)
-    return ca.vertcat(
-        g.base_x + reach * ca.cos(q1),
-        g.base_y + height,
-        g.base_z + reach * ca.sin(q1),
-    )
+    base = ca.vertcat(g.base_x, g.base_y, g.base_z)
+    radial = ca.vertcat(ca.cos(q1), 0, ca.sin(q1))
+    up = ca.vertcat(0, 1, 0)
+    d_boom = ca.cos(q2) * radial + ca.sin(q2) * up
+    d_handle = ca.cos(q2 + q3) * radial + ca.sin(q2 + q3) * up
+    pivot = base + g.l1 * up
+    elbow = pivot + g.l2 * d_boom
+    wrist = elbow + g.l3 * d_handle
+    tip = wrist + (g.l4 + q4) * d_handle
+    return CraneJoints(base, pivot, elbow, wrist, tip, radial, d_boom, d_handle)
+
+
+def head_position(q: ca.SX | ca.MX, geometry: CraneGeometry) -> ca.SX | ca.MX:
+    """Head position in the harvester frame [m] for link coordinates ``q`` (rad, m)."""
+    return crane_joints(q, geometry).tip
 
 
 def head_kinematics_function(geometry: CraneGeometry) -> ca.Function:

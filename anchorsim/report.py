@@ -1,0 +1,165 @@
+"""What the command line prints: one formatter per result, one verdict line for all.
+
+The commands compute and write through the API; this module only turns their records
+into the lines a forestry engineer reads first.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from anchorsim.model.judge import moved_mm
+from anchorsim.model.parameters import ParameterSet
+from anchorsim.trajectories import MotionPlan
+
+
+def verdict_line(v: dict[str, Any]) -> str:
+    """A ``verdict`` block (``Verdict.as_dict``) in words: SAFE, or UNSAFE and why."""
+    return "SAFE" if v["safe"] else "UNSAFE: " + "; ".join(v["reasons"])
+
+
+def format_summary(report: dict[str, Any]) -> str:
+    """A few lines a forestry engineer reads first."""
+    t, v = report["rope_tension_kN"], report["verdict"]
+    req, failed = v["requirements"], set(v["failed"])
+    init = report["initial_state"]
+    moved = moved_mm({"initial_slide_mm": init["settled_slide_mm"],
+                      "harvester_slide_mm": report["harvester_slide_mm"]})
+    lines = [
+        f"rope tension   min {t['min']:.2f}  mean {t['mean']:.2f}  max {t['max']:.2f} kN "
+        f"(initial {init['rope_tension_kN']:.2f} kN"
+        + (", pre-tension below the static need: friction at its limit" if init[
+            "friction_saturated"] else "") + ")",
+        f"rope margin    n_r,min  = {report['rope_safety_factor']['min']:.2f} "
+        f"(required {req['rope_safety_factor']:g}) "
+        f"{'NOT MET' if 'rope' in failed else 'ok'}",
+        f"anchor margin  n_at,min = {report['anchor_safety_factor']['min']:.2f} "
+        f"(required {req['anchor_safety_factor']:g}) "
+        f"{'NOT MET' if 'anchor' in failed else 'ok'}",
+        f"harvester moves {moved:.1f} mm along the slope (tolerance "
+        f"{req['slide_tolerance_mm']:g} mm); smallest wheel load "
+        f"{report['min_wheel_load_kN']:.2f} kN (required "
+        + ("none: lift-off allowed" if req["allow_wheel_lift_off"] else
+           f"{req['min_wheel_load_kN']:g} kN") + ")",
+        *([f"TIPPED OVER: {report['tip_over']['description']} (the run stops there)"]
+          if report.get("tip_over") else []),
+        "verdict: " + verdict_line(v),
+    ]
+    return "\n".join(lines)
+
+
+def format_envelope(params: ParameterSet, record: dict[str, Any]) -> str:
+    """What the envelope command prints."""
+    v = record["verdict"]
+    lines = [f"the setup itself ({params['slope_percent']:g} % slope, "
+             f"{params['pretension_kN']:g} kN): " + verdict_line(v)]
+    s = record["max_safe_slope_percent"]
+    if s is None or (isinstance(s, float) and math.isnan(s)):
+        lines.append(f"not safe even on level ground: {', '.join(record['limited_by'])}")
+    else:
+        lines.append(f"largest safe slope at {params['pretension_kN']:g} kN pre-tension: "
+                     f"{s:.1f} % (+-{record['tolerance_percent'] / 2:g}); "
+                     + (f"above it: {', '.join(record['limited_by'])}"
+                                       if record["limited_by"] else "safe over the whole range"))
+    if "map_boundary" in record:
+        lines.append(pd.DataFrame(record["map_boundary"]).to_string(
+            index=False, float_format=lambda x: f"{x:.1f}"))
+    if "note" in record:
+        lines.append(f"note: {record['note']}")
+    return "\n".join(lines)
+
+
+def format_optimum(r: dict[str, Any]) -> str:
+    """What a user reads first."""
+    s = r["solver"]
+    lines = [
+        f"status: {r['status']} ({s['ipopt_status']}, {s['iterations']} iterations, "
+        f"{s['simulations']} simulations, {s['wall_time_s']:.0f} s)",
+        f"pre-tension {r['pretension_kN']:.2f} kN; peak rope tension "
+        f"{r['peak_rope_tension_kN']:.2f} kN (baseline {r['baseline_peak_rope_tension_kN']:.2f} "
+        f"kN, allowed {r['peak_allowed_kN']:.2f} kN)",
+        f"margins: rope {r['rope_safety_factor']:.2f} (required "
+        f"{r['required_rope_safety_factor']:g}), anchor {r['anchor_safety_factor']:.2f} "
+        f"(required {r['required_anchor_safety_factor']:g}); slide "
+        f"{r['harvester_slide_mm']:.1f} mm (+{r['initial_slide_mm']:.1f} mm settling when "
+        f"parked); smallest wheel load {r['min_wheel_load_kN']:.1f} kN",
+        "active: " + (", ".join(s["active_constraints"]) or "none"),
+    ]
+    a = r.get("after_the_moves")
+    if a is not None:
+        lines.append(f"{a['duration_s']:g} s after the cycle (crane at rest): peak "
+                     f"{a['rope_tension_max_kN']:.2f} kN, smallest wheel load "
+                     f"{a['min_wheel_load_kN']:.1f} kN, slide {a['harvester_slide_mm']:.1f} mm")
+    lines += [
+        f"exported plan re-simulated at 0.1 ms: peak {r['reproduction']['resimulated_peak_kN']:.3f}"
+        f" kN vs {r['reproduction']['nlp_peak_kN']:.3f} kN in the optimiser "
+        f"({r['reproduction']['relative_difference']:+.2%})",
+    ]
+    for n, link in r["links"].items():
+        lines.append(f"  {n:<10} start {link['start_time_s']:6.3f} s  end {link['end_time_s']:6.3f}"
+                     f" s  accel {link['acceleration_s']:.3f}  steady {link['steady_s']:.3f}  "
+                     f"brake {link['braking_s']:.3f} s")
+    lines += [f"  ! {d}" for d in r["diagnosis"]]
+    return "\n".join(lines)
+
+
+def format_phase_table(motion: MotionPlan) -> str:
+    """Resolved phases per link, with Tab. 2's printed values beside them."""
+    from anchorsim.trajectories.reference import TAB2_PRINTED
+
+    head = (f"{'link':<10} {'start [s]':>9} {'accel [s]':>15} {'steady [s]':>10} "
+            f"{'brake [s]':>15} {'end [s]':>15} {'peak speed':>12}")
+    lines = [f"Plan '{motion.name}': resolved by Ruckig (Tab. 2 as printed in brackets)", head]
+    for row in motion.phase_table():
+        ref = TAB2_PRINTED[row["link"]] if motion.name == "paper" else None
+
+        def cell(key: str, row: dict = row, ref: dict | None = ref) -> str:
+            mine = f"{row[key]:.3f}"
+            return f"{mine} ({ref[key]:.1f})" if ref else mine
+
+        speed_key = next(k for k in row if k.startswith("peak_speed"))
+        unit = speed_key.removeprefix("peak_speed_").replace("_s", "/s")
+        lines.append(
+            f"{row['link']:<10} {row['start_time_s']:>9.3f} {cell('acceleration_s'):>15} "
+            f"{row['steady_s']:>10.3f} {cell('braking_s'):>15} {cell('end_time_s'):>15} "
+            f"{row[speed_key]:>7.3f} {unit}"
+        )
+    lines.append(f"operation lasts {motion.total_duration:.3f} s")
+    return "\n".join(lines)
+
+
+def format_modes(params: ParameterSet, modal: Any, dt: float, max_hz: float = 300.0) -> str:
+    """Modal table of the linearised model and the RK4 step bound."""
+    from anchorsim.model.modes import rk4_amplification
+
+    lines = [f"Modes of '{params.name}' at {params['slope_percent']:.1f} % slope, linearised at "
+             "the initial equilibrium (crane in the plan's start pose)",
+             f"{'f [Hz]':>9} {'zeta':>6}  dominant coordinates (share)"]
+    for m in modal.modes:
+        if 0 < m.frequency_hz <= max_hz:
+            dom = ", ".join(f"{n} {s:.0%}" for n, s in m.dominant if s >= 0.05)
+            lines.append(f"{m.frequency_hz:9.3f} {m.damping_ratio:6.3f}  {dom}")
+    bound = modal.rk4_step_bound()
+    worst = float(np.max(rk4_amplification(dt * np.append(modal.eigenvalues,
+                                                          -modal.fastest_rate))))
+    lines.append(f"fastest rate {modal.fastest_rate:.4g} 1/s (incl. slip relaxation "
+                 f"{1 / params['friction_relaxation_time_s']:.4g} 1/s)")
+    lines.append(f"RK4 stability bound: dt <= {bound:.3g} s; dt = {dt:g} s is "
+                 + ("stable" if dt <= bound else "UNSTABLE")
+                 + f" (largest |R(h lambda)| = {worst:.6f})")
+    return "\n".join(lines)
+
+
+def format_sweep(table: pd.DataFrame, knees: list[dict[str, float]]) -> str:
+    """The sweep's table, its knees and how many points failed."""
+    lines = [table.drop(columns=["elapsed_s"]).to_string(index=False,
+                                                         float_format=lambda v: f"{v:.3g}")]
+    for k in knees:
+        others = ", ".join(f"{n} = {v:g}" for n, v in k.items() if n != "knee_slope_percent")
+        lines.append(f"knee: the rope holds the machine above {k['knee_slope_percent']:.1f} % "
+                     f"slope{' (' + others + ')' if others else ''}")
+    return "\n".join(lines)
