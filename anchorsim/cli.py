@@ -56,48 +56,6 @@ def cli(ctx: click.Context, verbose: int, quiet: bool, debug: bool) -> None:
     ctx.obj = {"debug": debug}
 
 
-@cli.command()
-@click.option(
-    "--plan", "plan_name", default="paper", show_default=True, metavar="paper|idle|FILE.json",
-    help="Built-in plan name or a plan file (JSON, degrees/metres and seconds).",
-)
-@click.option(
-    "--rate", "rate_hz", type=click.FloatRange(min=0, min_open=True), default=100.0,
-    show_default=True, metavar="HZ", help="Sampling rate of plan.csv set-points [Hz].",
-)
-@click.option(
-    "--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), required=True,
-    metavar="DIR", help="Output folder for plan.json, plan.csv and plan.png.",
-)
-@click.option("--no-plots", is_flag=True, help="Skip plan.png.")
-def plan(plan_name: str, rate_hz: float, out_dir: Path, no_plots: bool) -> None:
-    """Resolve a motion plan with Ruckig and export it.
-
-    Writes DIR/plan.json (inputs and resolved phases), DIR/plan.csv (time_s and each link's
-    coordinate, speed and acceleration at --rate, for a machine controller) and DIR/plan.png.
-    Prints the resolved phase durations beside the paper's Tab. 2.
-    """
-    from anchorsim.trajectories import dumps_plan, load_plan, setpoints_frame
-
-    from .output import atomic_output_dir
-
-    motion = load_plan(plan_name)
-    from .report import format_phase_table
-
-    click.echo(format_phase_table(motion))
-    frame = setpoints_frame(motion, rate_hz)
-    with atomic_output_dir(out_dir) as tmp:
-        (tmp / "plan.json").write_text(dumps_plan(motion), encoding="utf-8")
-        frame.to_csv(tmp / "plan.csv", index=False, float_format="%.10g")
-        if not no_plots:
-            from anchorsim.trajectories.plotting import plot_plan
-
-            fig = plot_plan(motion)
-            fig.savefig(tmp / "plan.png", dpi=110)
-    click.echo(f"wrote {out_dir}/plan.json, plan.csv ({len(frame)} rows at {rate_hz:g} Hz)"
-               + ("" if no_plots else ", plan.png"))
-
-
 CONFIG_OPTION = click.option(
     "--config", default=None, metavar="paper|paper-fit|FILE.toml",
     help="Parameter set: a built-in name or a TOML file of overrides (default: paper).",
@@ -197,6 +155,60 @@ def _parameters(params: ParameterSet, slope: float | None,
     changes = {k: v for k, v in (("slope_percent", slope), ("pretension_kN", pretension))
                if v is not None}
     return params.replace(source="command line", **changes) if changes else params
+
+
+@cli.command()
+@click.option(
+    "--plan", "plan_name", default="paper", show_default=True, metavar="paper|idle|FILE.json",
+    help="Built-in plan name or a plan file (JSON, degrees/metres and seconds).",
+)
+@click.option(
+    "--rate", "rate_hz", type=click.FloatRange(min=0, min_open=True), default=100.0,
+    show_default=True, metavar="HZ", help="Sampling rate of plan.csv set-points [Hz].",
+)
+@click.option(
+    "--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), required=True,
+    metavar="DIR", help="Output folder for plan.json, plan.csv and plan.png.",
+)
+@click.option("--no-plots", is_flag=True, help="Skip plan.png.")
+@CONFIG_OPTION
+def plan(plan_name: str, rate_hz: float, out_dir: Path, no_plots: bool,
+         config: str | None) -> None:
+    """Resolve a motion plan with Ruckig and export it.
+
+    Writes DIR/plan.json (inputs and resolved phases), DIR/plan.csv (time_s and each link's
+    coordinate, speed and acceleration at --rate, for a machine controller) and DIR/plan.png.
+    Prints the resolved phase durations beside the paper's Tab. 2. The plan must stay
+    within the crane's reach and drive limits (--config's [crane] table; default the
+    paper's machine).
+    """
+    from anchorsim.trajectories import (
+        check_within,
+        crane_limits,
+        dumps_plan,
+        load_plan,
+        setpoints_frame,
+    )
+
+    from .output import atomic_output_dir
+    from .report import format_phase_table
+
+    motion = load_plan(plan_name)
+    params = _run_config(config).params  # the crane the plan is for
+    check_within(motion, crane_limits(params.values), f"plan '{plan_name}' on '{params.name}'")
+
+    click.echo(format_phase_table(motion))
+    frame = setpoints_frame(motion, rate_hz)
+    with atomic_output_dir(out_dir) as tmp:
+        (tmp / "plan.json").write_text(dumps_plan(motion), encoding="utf-8")
+        frame.to_csv(tmp / "plan.csv", index=False, float_format="%.10g")
+        if not no_plots:
+            from anchorsim.trajectories.plotting import plot_plan
+
+            fig = plot_plan(motion)
+            fig.savefig(tmp / "plan.png", dpi=110)
+    click.echo(f"wrote {out_dir}/plan.json, plan.csv ({len(frame)} rows at {rate_hz:g} Hz)"
+               + ("" if no_plots else ", plan.png"))
 
 
 @cli.command()

@@ -67,6 +67,9 @@ _d = ParameterDef  # a short name for the table below
 
 
 INF = math.inf
+# The links whose range and drive limits the crane table holds, with their boundary unit.
+CRANE_LINK_UNITS: Mapping[str, str] = MappingProxyType(
+    {"column": "deg", "boom": "deg", "handle": "deg", "telescope": "m"})
 # fmt: off
 DEFINITIONS: tuple[ParameterDef, ...] = (
     # site and soil
@@ -113,6 +116,22 @@ DEFINITIONS: tuple[ParameterDef, ...] = (
     _d("head_mount_damping_N_s_m", "crane", "N s/m", 1.0, 0, INF, False, "damping between crane tip and head"),
     _d("head_swing_arm_m", "crane", "m", 1.0, 0, INF, True, "distance from the head's pivot to the head + log c.g."),
     _d("head_damper_N_m_s_rad", "crane", "N m s/rad", 1.0, 0, INF, False, "rotational damper against head swing F_d"),
+    _d("column_min_deg", "crane", "deg", math.pi / 180, -INF, INF, False, "smallest slewing angle q1 the crane reaches (plans are checked against it)", in_model=False),
+    _d("column_max_deg", "crane", "deg", math.pi / 180, -INF, INF, False, "largest slewing angle q1 the crane reaches", in_model=False),
+    _d("column_max_speed_deg_s", "crane", "deg/s", math.pi / 180, 0, INF, True, "fastest column motion the crane can drive", in_model=False),
+    _d("column_max_acceleration_deg_s2", "crane", "deg/s2", math.pi / 180, 0, INF, True, "largest column acceleration or braking the crane can drive", in_model=False),
+    _d("boom_min_deg", "crane", "deg", math.pi / 180, -INF, INF, False, "smallest boom elevation q2 the crane reaches (plans are checked against it)", in_model=False),
+    _d("boom_max_deg", "crane", "deg", math.pi / 180, -INF, INF, False, "largest boom elevation q2 the crane reaches", in_model=False),
+    _d("boom_max_speed_deg_s", "crane", "deg/s", math.pi / 180, 0, INF, True, "fastest boom motion the crane can drive", in_model=False),
+    _d("boom_max_acceleration_deg_s2", "crane", "deg/s2", math.pi / 180, 0, INF, True, "largest boom acceleration or braking the crane can drive", in_model=False),
+    _d("handle_min_deg", "crane", "deg", math.pi / 180, -INF, INF, False, "smallest handle angle to the boom q3 the crane reaches (plans are checked against it)", in_model=False),
+    _d("handle_max_deg", "crane", "deg", math.pi / 180, -INF, INF, False, "largest handle angle to the boom q3 the crane reaches", in_model=False),
+    _d("handle_max_speed_deg_s", "crane", "deg/s", math.pi / 180, 0, INF, True, "fastest handle motion the crane can drive", in_model=False),
+    _d("handle_max_acceleration_deg_s2", "crane", "deg/s2", math.pi / 180, 0, INF, True, "largest handle acceleration or braking the crane can drive", in_model=False),
+    _d("telescope_min_m", "crane", "m", 1.0, -INF, INF, False, "smallest telescope extension q4 the crane reaches (plans are checked against it)", in_model=False),
+    _d("telescope_max_m", "crane", "m", 1.0, -INF, INF, False, "largest telescope extension q4 the crane reaches", in_model=False),
+    _d("telescope_max_speed_m_s", "crane", "m/s", 1.0, 0, INF, True, "fastest telescope motion the crane can drive", in_model=False),
+    _d("telescope_max_acceleration_m_s2", "crane", "m/s2", 1.0, 0, INF, True, "largest telescope acceleration or braking the crane can drive", in_model=False),
     _d("log_length_m", "crane", "m", 1.0, 0, INF, False, "log length l_tr"),
     _d("log_diameter_m", "crane", "m", 1.0, 0, INF, False, "log mean diameter"),
     _d("log_density_kg_m3", "crane", "kg/m3", 1.0, 0, INF, False, "wood density of the log rho_tr"),
@@ -239,6 +258,11 @@ def _check_value(key: str, value: Any, where: str) -> None:
 
 
 def _check_consistency(v: Mapping[str, float], where: str) -> None:
+    for link, u in CRANE_LINK_UNITS.items():
+        lo, hi = v[f"{link}_min_{u}"], v[f"{link}_max_{u}"]
+        if not lo < hi:
+            raise ParameterError(f"{where}: '{link}_min_{u}' = {lo:g} {u} must be below "
+                                 f"'{link}_max_{u}' = {hi:g} {u}")
     if v["pretension_kN"] >= v["rope_breaking_force_kN"]:
         raise ParameterError(
             f"{where}: 'pretension_kN' = {v['pretension_kN']:g} kN must be below the rope's "

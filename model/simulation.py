@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from anchorsim.trajectories import LINKS, MotionPlan, load_plan
+from anchorsim.trajectories import LINKS, MotionPlan, check_within, crane_limits, load_plan
 
 from .coordinates import COORDINATES, INDEX
 from .harvester import HarvesterModel, build_model
@@ -341,6 +341,7 @@ def simulate(
     """
     params = params if isinstance(params, ParameterSet) else load_parameters(params)
     plan = plan if isinstance(plan, MotionPlan) else load_plan(plan or "paper")
+    check_within(plan, crane_limits(params.values), f"plan '{plan.name}' on '{params.name}'")
     if not (math.isfinite(dt) and dt > 0):
         raise ParameterError(f"time step must be a positive number of seconds, got {dt}")
     duration = plan.total_duration if duration is None else duration

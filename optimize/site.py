@@ -51,7 +51,14 @@ from anchorsim.model.parameters import (
     read_toml,
     species_parameters,
 )
-from anchorsim.trajectories import LINK_BY_NAME, LINK_NAMES, MotionPlan, load_plan
+from anchorsim.trajectories import (
+    LINK_BY_NAME,
+    LINK_NAMES,
+    MotionPlan,
+    check_within,
+    crane_limits,
+    load_plan,
+)
 
 
 @dataclass(frozen=True)
@@ -194,6 +201,28 @@ def site_requirements(data: dict[str, Any], source: str) -> Requirements:
         allow_wheel_lift_off=lift)
 
 
+def _check_reach(baseline: MotionPlan, links: dict[str, LinkLimits], params: ParameterSet,
+                 source: str) -> None:
+    """The task's plan and the [links] limits within what the crane can do (exit 2)."""
+    crane = crane_limits(params.values)
+    check_within(baseline, crane, f"{source} [task] plan")
+    for name, lim in links.items():
+        info, c = LINK_BY_NAME[name], crane[name]
+        u, k = info.unit, info.to_si
+        asked = ((f"start_{u}", lim.start, c.low <= lim.start <= c.high),
+                 (f"end_{u}", lim.end, c.low <= lim.end <= c.high),
+                 (f"max_speed_{u}_s", lim.max_speed, lim.max_speed <= c.max_speed),
+                 (f"max_acceleration_{u}_s2", lim.max_acceleration,
+                  lim.max_acceleration <= c.max_acceleration),
+                 (f"max_braking_{u}_s2", lim.max_braking, lim.max_braking <= c.max_acceleration))
+        bad = [f"{key} = {value / k:g}" for key, value, ok in asked if not ok]
+        if bad:
+            raise ParameterError(
+                f"{source} [links.{name}]: {', '.join(bad)} beyond the crane's range "
+                f"{c.low / k:g} to {c.high / k:g} {u}, speed {c.max_speed / k:g} {u}/s, "
+                f"acceleration {c.max_acceleration / k:g} {u}/s2 ([crane] {name}_*)")
+
+
 def task_plan(data: dict[str, Any], base_dir: Path | None = None) -> MotionPlan:
     """The ``[task] plan`` (a built-in plan's name or a plan file relative to
     ``base_dir``; default the paper's Tab. 2)."""
@@ -269,6 +298,7 @@ def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None =
             max_acceleration=_num(g.get(keys[3], m.max_acceleration / k), f"{where} {keys[3]}") * k,
             max_braking=_num(g.get(keys[4], m.max_braking / k), f"{where} {keys[4]}") * k,
         )
+    _check_reach(baseline, links, params, source)
     rules = []
     for i, r in enumerate(task.get("rule", [])):
         where = f"{source} [[task.rule]] #{i + 1}"

@@ -301,7 +301,7 @@ def test_the_parameter_vector_holds_exactly_what_the_equations_read():
     point expression; the keys kept out of it (descriptive or initial-state only) are
     those ``in_model = False`` names."""
     from anchorsim.model.harvester import INTERNAL_KEYS, build_model
-    from anchorsim.model.parameters import DEFINITIONS, MODEL_KEYS
+    from anchorsim.model.parameters import CRANE_LINK_UNITS, DEFINITIONS, MODEL_KEYS
 
     model = build_model()
     names = (*MODEL_KEYS, *INTERNAL_KEYS)
@@ -314,5 +314,8 @@ def test_the_parameter_vector_holds_exactly_what_the_equations_read():
         read |= np.array(ca.DM(ca.jacobian(deps, p).sparsity(), 1).full().any(axis=0),
                          dtype=bool)
     assert [n for n, r in zip(names, read, strict=True) if not r] == []
-    assert {d.key for d in DEFINITIONS if not d.in_model} == {"pretension_kN",
-                                                              "rope_diameter_mm"}
+    crane_limits = {f"{link}_{what}" for link, u in CRANE_LINK_UNITS.items()
+                    for what in (f"min_{u}", f"max_{u}", f"max_speed_{u}_s",
+                                 f"max_acceleration_{u}_s2")}
+    assert {d.key for d in DEFINITIONS if not d.in_model} == {
+        "pretension_kN", "rope_diameter_mm", *crane_limits}

@@ -5,6 +5,7 @@ Knows nothing of the dynamics model or the optimiser.
 
 from .errors import PlanError
 from .kinematics import CraneGeometry, head_kinematics, head_kinematics_function, head_position
+from .limits import DriveLimits, check_within, crane_limits
 from .links import LINK_BY_NAME, LINK_NAMES, LINKS, LinkInfo, LinkMotion
 from .plan import MotionPlan, PlanSamples
 from .planfile import (
@@ -24,13 +25,16 @@ __all__ = [
     "LINK_BY_NAME",
     "LINK_NAMES",
     "CraneGeometry",
+    "DriveLimits",
     "LinkInfo",
     "LinkMotion",
     "LinkProfile",
     "MotionPlan",
     "PlanError",
     "PlanSamples",
+    "check_within",
     "compute_profile",
+    "crane_limits",
     "dumps_plan",
     "head_kinematics",
     "head_kinematics_function",
