@@ -25,6 +25,7 @@ from . import __version__
 from .errors import (
     EXIT_INPUT,
     EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
     EXIT_OK,
     EXIT_UNSAFE,
     input_error_types,
@@ -416,6 +417,15 @@ def _terminate(signum: int, frame: object) -> None:
     raise SystemExit(128 + signum)
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    # One Ctrl-C stops the run; a second one while it unwinds (removing temporaries) is
+    # ignored instead of breaking the clean-up with a traceback.
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the command line and map errors to exit codes."""
     import signal
@@ -423,8 +433,18 @@ def main(argv: list[str] | None = None) -> int:
     # SIGTERM unwinds like Ctrl-C: temporaries are removed, nothing half-written stays
     # (exit 143 = 128 + SIGTERM). The command line may set process-wide handlers; the
     # library never does.
+    handlers = {}
     with contextlib.suppress(ValueError):  # not in the main thread: leave it
-        signal.signal(signal.SIGTERM, _terminate)
+        handlers = {signal.SIGTERM: signal.signal(signal.SIGTERM, _terminate),
+                    signal.SIGINT: signal.signal(signal.SIGINT, _interrupt)}
+    try:
+        return _run(argv)
+    finally:  # a caller's handlers back (main is also called in-process, by tests)
+        for signum, handler in handlers.items():
+            signal.signal(signum, handler)
+
+
+def _run(argv: list[str] | None) -> int:
     args = list(argv if argv is not None else sys.argv[1:])
     debug = "--debug" in args
     if debug:  # a global option: accepted before or after the sub-command
@@ -437,9 +457,10 @@ def main(argv: list[str] | None = None) -> int:
     except click.ClickException as exc:
         exc.show()
         return exc.exit_code
-    except click.exceptions.Abort:
-        click.echo("aborted", err=True)
-        return EXIT_INTERNAL
+    except (click.exceptions.Abort, KeyboardInterrupt):
+        click.echo("interrupted (a sweep resumes where it stopped; any other command left "
+                   "its output folder as it was)", err=True)
+        return EXIT_INTERRUPTED
     except unsafe_error_types() as exc:
         click.echo(f"unsafe or infeasible: {exc}", err=True)
         return EXIT_UNSAFE

@@ -4,6 +4,7 @@ the command line maps)."""
 from __future__ import annotations
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_UNSAFE = 0, 1, 2, 3
+EXIT_INTERRUPTED = 130  # 128 + SIGINT: Ctrl-C, nothing written
 
 
 class UnsafeResultError(RuntimeError):

@@ -27,6 +27,9 @@ class SimulationCallback(ca.Callback):
         self.ev, self.lay, self.counter, self.progress = ev, lay, counter, progress
         self.observer = observer
         self._cache: tuple[np.ndarray, Run] | None = None
+        # IPOPT turns an exception in a callback (Ctrl-C too) into a failed solve and
+        # returns; the NLP asks ``interrupted`` after each solve and stops the run.
+        self.interrupted = False
         self.construct("simulation", {"enable_fd": False})
 
     def get_n_in(self) -> int:
@@ -53,7 +56,11 @@ class SimulationCallback(ca.Callback):
         return self._cache[1]
 
     def eval(self, arg: list) -> list:
-        m = self.run(arg[0]).measures
+        try:
+            m = self.run(arg[0]).measures
+        except KeyboardInterrupt:
+            self.interrupted = True
+            raise
         return [ca.DM([m[k] for k in MEASURES])]
 
     def has_jacobian(self) -> bool:
@@ -89,7 +96,11 @@ class _SimulationJacobian(ca.Callback):
         # IPOPT asks for the objective's gradient and the constraints' Jacobian at the same
         # point; both come from this one Jacobian: compute it once per point.
         if self._cache is None or not np.array_equal(self._cache[0], z):
-            self._cache = (z.copy(), self._jacobian(z))
+            try:
+                self._cache = (z.copy(), self._jacobian(z))
+            except KeyboardInterrupt:
+                self.sim.interrupted = True
+                raise
         return [ca.DM(self._cache[1])]
 
     def _jacobian(self, z: np.ndarray) -> np.ndarray:

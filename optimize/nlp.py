@@ -285,6 +285,8 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
     def solve(solver: ca.Function, x0: np.ndarray) -> None:
         nonlocal iterations
         solver(x0=x0, lbx=lay.lower, ubx=lay.upper, lbg=lbg, ubg=ubg)
+        if sim.interrupted:  # Ctrl-C inside IPOPT: stop here, not after the next start
+            raise KeyboardInterrupt
         stats = solver.stats()
         iterations += int(stats["iter_count"])
         statuses.append(str(stats["return_status"]))

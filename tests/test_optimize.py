@@ -2,6 +2,9 @@
 
 import json
 import math
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +19,8 @@ from anchorsim.optimize.profiles import trapezoid, trapezoid_samples
 from anchorsim.trajectories import LINK_NAMES, LinkMotion, compute_profile
 
 DEG = math.pi / 180
+
+EXAMPLES = Path(__file__).parent.parent / "examples"
 
 
 @pytest.mark.parametrize("limits", [(10, 10, 20), (40, 10, 10), (25, 7, 3), (5, 30, 30)])
@@ -328,3 +333,37 @@ def test_an_ordering_rule_violation_is_measured():
     ends = {"column": 8.0, "boom": 3.165}
     assert rule.violation_s(starts, ends) == pytest.approx(0.531)
     assert Rule("column", "boom", after_end=False, delay=1.0).violation_s(starts, ends) < 0
+
+
+def test_one_ctrl_c_stops_the_optimiser_within_two_seconds_and_writes_nothing(tmp_path):
+    """IPOPT turns a KeyboardInterrupt in a callback into a failed solve and returns: the
+    run must stop there (exit 130), not go on to the next start and write a result. The
+    signal arrives mid-simulation, 0.3 s into IPOPT's first evaluation."""
+    out = tmp_path / "opt"
+    code = (
+        "import os, signal, sys, threading, time\n"
+        "from anchorsim import cli\n"
+        "from anchorsim.optimize import callback\n"
+        "orig = callback.SimulationCallback.eval\n"
+        "def eval(self, arg):\n"
+        "    if not getattr(self, 'armed', False):\n"
+        "        self.armed = True\n"
+        "        def kill():\n"
+        "            sys.stderr.write(f'SIGINT at {time.time()}\\n'); sys.stderr.flush()\n"
+        "            os.kill(os.getpid(), signal.SIGINT)\n"
+        "        threading.Timer(0.3, kill).start()\n"
+        "    return orig(self, arg)\n"
+        "callback.SimulationCallback.eval = eval\n"
+        f"rc = cli.main(['optimize', '--config', {str(EXAMPLES / 'paper-fit-12s.toml')!r}, "
+        f"'--out', {str(out)!r}, '--no-plots'])\n"
+        "sys.stderr.write(f'EXIT at {time.time()}\\n')\n"
+        "sys.exit(rc)\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 130, r.stderr[-2000:]
+    t = {line.split(" at ")[0]: float(line.split(" at ")[1]) for line in r.stderr.splitlines()
+         if line.startswith(("SIGINT at", "EXIT at"))}
+    assert t["EXIT"] - t["SIGINT"] < 2.0
+    assert "Traceback" not in r.stderr and "interrupted" in r.stderr
+    assert not out.exists() and list(tmp_path.iterdir()) == []
