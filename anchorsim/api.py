@@ -10,6 +10,7 @@ from anchorsim.model.judge import Requirements, judge
 from anchorsim.model.parameters import ParameterSet
 from anchorsim.model.simulation import DEFAULT_DT, SimulationResult
 from anchorsim.model.simulation import simulate as _simulate
+from anchorsim.model.statistics import RunStatistics
 from anchorsim.report import format_summary
 from anchorsim.trajectories import MotionPlan, load_plan, plan_to_dict
 
@@ -102,16 +103,17 @@ def optimize(site: str | Path | None = None, config: str | None = None, *,
     return optimize_and_check(load_site(site, base=config), mode, max_iter=max_iter)
 
 
-def run_figures(res: SimulationResult) -> dict[str, Any]:
+def run_figures(stats: RunStatistics) -> dict[str, Any]:
     """The figures the judge reads, with the tip-over said in words."""
-    return {**res.key_figures(),
-            "tip_over_description": res.tipped.describe() if res.tipped else None}
+    return {**stats.key_figures(),
+            "tip_over_description": stats.tipped.describe() if stats.tipped else None}
 
 
-def simulation_report(res: SimulationResult, req: Requirements) -> dict[str, Any]:
+def simulation_report(stats: RunStatistics, req: Requirements) -> dict[str, Any]:
     """summary.json content: key figures, verdict, inputs and provenance."""
-    summary = res.summary()
-    summary["verdict"] = judge(run_figures(res), req).as_dict()
+    res = stats.last
+    summary = stats.summary()
+    summary["verdict"] = judge(run_figures(stats), req).as_dict()
     inputs = {
         "parameter_set": res.params.name,
         "parameters": res.params.as_dict(),
@@ -124,25 +126,53 @@ def simulation_report(res: SimulationResult, req: Requirements) -> dict[str, Any
     return {**summary, "provenance": provenance(inputs)}
 
 
+SEGMENT_STEPS = 50_000  # steps held in memory at once (5 s at 0.1 ms)
+PLOT_ROWS = 100_000  # rows kept for the plots: every k-th step of a longer run
+# On disk per step: the parquet table (about 8 bytes per column before compression) and
+# the csv rows (about 12 characters per value).
+DISK_BYTES_PER_VALUE = 8
+
+
 def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
                    duration: float | None, out_dir: Path, plots: bool = True,
                    csv_rate: float = 1000.0, requirements: Requirements | None = None,
                    fail_unsafe: bool = False,
                    echo: Callable[[str], None] = print) -> SimulationResult:
-    """Simulate, write the result folder atomically and print the key figures."""
+    """Simulate, streaming the time series into the result folder (written atomically),
+    judge and print the key figures. Memory stays bounded by one segment however long
+    the run; a run longer than ``PLOT_ROWS`` steps is plotted (and returned) every k-th
+    step (summary.json ``plots_every_steps``)."""
+    from anchorsim.model.simulation import simulate_segments, steps_of
+
     from .errors import UnsafeResultError
+    from .output import TimeseriesWriter, check_free_space
 
     req = requirements or Requirements()
     check_output_dir(out_dir)  # before the work, not after it
     plan = plan if isinstance(plan, MotionPlan) else load_plan(plan)
-    with progress_bar("simulating", "step", unit_scale=True, leave=False) as progress:
-        res = _simulate(params, plan, dt=dt, duration=duration, progress=progress)
-    report = simulation_report(res, req)
-    df = res.frame()
+    n_steps = steps_of(plan, dt, duration)
     every = max(1, round(1.0 / (csv_rate * dt)))
-    with atomic_output_dir(out_dir) as tmp:
-        df.to_parquet(tmp / "timeseries.parquet", index=False)
-        df.iloc[::every].to_csv(tmp / "timeseries.csv", index=False, float_format="%.9g")
+    columns = 110  # the table's columns, about
+    check_free_space(out_dir.parent, n_steps * columns * DISK_BYTES_PER_VALUE * (1 + 1.5 / every),
+                     f"a run of {n_steps} steps")
+    plot_every = max(1, -(-n_steps // PLOT_ROWS))
+    kept: list[SimulationResult] = []
+    stats = RunStatistics()
+    with progress_bar("simulating", "step", unit_scale=True, leave=False) as progress, \
+            atomic_output_dir(out_dir) as tmp:
+        writer = TimeseriesWriter(tmp, every)
+        try:
+            for seg in simulate_segments(params, plan, dt=dt, duration=duration,
+                                         segment_steps=SEGMENT_STEPS, progress=progress):
+                stats.feed(seg)
+                first = (-writer.rows) % plot_every  # on the whole run's grid
+                writer.append(seg.frame())
+                kept.append(seg if plot_every == 1 else _every(seg, first, plot_every))
+        finally:
+            writer.close()
+        res = kept[0] if len(kept) == 1 else _joined(kept)
+        report = simulation_report(stats, req)
+        report["plots_every_steps"] = plot_every
         write_json(tmp / "summary.json", report)
         names = []
         if plots:
@@ -150,11 +180,37 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
 
             names = save_figures(res, tmp, req)
     echo(format_summary(report))
-    echo(f"wrote {out_dir}/: timeseries.parquet ({len(df)} rows), timeseries.csv "
-         f"(every {every} steps), summary.json" + (f", {len(names)} plots" if names else ""))
+    echo(f"wrote {out_dir}/: timeseries.parquet ({writer.rows} rows), timeseries.csv "
+         f"(every {every} steps), summary.json" + (f", {len(names)} plots" if names else "")
+         + (f" (plotted every {plot_every} steps)" if plot_every > 1 else ""))
     if fail_unsafe and not report["verdict"]["safe"]:
         raise UnsafeResultError("; ".join(report["verdict"]["reasons"]))
     return res
+
+
+def _every(seg: SimulationResult, first: int, k: int) -> SimulationResult:
+    """Every ``k``-th row of a segment, from row ``first``."""
+    import dataclasses
+
+    sl = slice(first, None, k)
+    return dataclasses.replace(seg, time=seg.time[sl], states=seg.states[sl],
+                               outputs=seg.outputs[sl], _frame={},
+                               reference=seg.initial.x0 if seg.reference is None
+                               else seg.reference)
+
+
+def _joined(parts: list[SimulationResult]) -> SimulationResult:
+    """Segments of one run as one result (displacements from the initial equilibrium)."""
+    import dataclasses
+
+    import numpy as np
+
+    last = parts[-1]
+    return dataclasses.replace(
+        last, time=np.concatenate([p.time for p in parts]),
+        states=np.vstack([p.states for p in parts]),
+        outputs=np.vstack([p.outputs for p in parts]), _frame={},
+        reference=last.initial.x0)
 
 
 def run_modes(params: ParameterSet, plan: MotionPlan | str):

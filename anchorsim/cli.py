@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -66,28 +67,52 @@ PLAN_OPTION = click.option(
     help="Crane motion plan: a built-in name or a plan file (default: the config file's "
          "[task] plan, else paper).",
 )
-SLOPE_OPTION = click.option("--slope-percent", "slope", type=float, default=None, metavar="X",
+class _Finite(click.ParamType):
+    """A finite number (nan and inf are refused at the boundary, with the option's name),
+    above ``low`` when one is given."""
+
+    name = "number"
+
+    def __init__(self, low: float | None = None) -> None:
+        self.low = low
+
+    def convert(self, value, param, ctx):
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            self.fail(f"{value!r} is not a number", param, ctx)
+        if not math.isfinite(x):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        if self.low is not None and not x > self.low:
+            self.fail(f"{value!r} must be > {self.low:g}", param, ctx)
+        return x
+
+
+FINITE, POSITIVE = _Finite(), _Finite(0.0)
+
+
+SLOPE_OPTION = click.option("--slope-percent", "slope", type=FINITE, default=None, metavar="X",
                             help="Override the ground slope [%] (100 % = 45 deg).")
-PRETENSION_OPTION = click.option("--pretension-kN", "pretension", type=float, default=None,
+PRETENSION_OPTION = click.option("--pretension-kN", "pretension", type=FINITE, default=None,
                                  metavar="X", help="Override the rope pre-tension S_r0 [kN].")
-DT_OPTION = click.option("--dt", type=float, default=DEFAULT_DT, show_default=True,
+DT_OPTION = click.option("--dt", type=FINITE, default=DEFAULT_DT, show_default=True,
                          metavar="SECONDS", help="Fixed RK4 time step [s].")
 DURATION_OPTION = click.option(
-    "--duration", type=float, default=None, metavar="SECONDS",
+    "--duration", type=FINITE, default=None, metavar="SECONDS",
     help="Simulated time [s] (default: the plan's; longer keeps the crane still).")
 _REQUIREMENT_OPTIONS = (
-    click.option("--required-rope-factor", "rope_safety_factor", type=float, default=None,
+    click.option("--required-rope-factor", "rope_safety_factor", type=FINITE, default=None,
                  metavar="N", help="Required rope margin [n_r] (breaking force / tension); "
                  "default: the config file's [requirements], else 2."),
-    click.option("--required-anchor-factor", "anchor_safety_factor", type=float,
+    click.option("--required-anchor-factor", "anchor_safety_factor", type=FINITE,
                  default=None, metavar="N",
                  help="Required anchor margin [n_at] (uprooting force / pull across the "
                       "stem); default: the file's, else 2."),
-    click.option("--slide-tolerance-mm", "slide_tolerance_mm", type=float, default=None,
+    click.option("--slide-tolerance-mm", "slide_tolerance_mm", type=FINITE, default=None,
                  metavar="MM",
                  help="Largest admissible movement along the slope [mm] (settling when "
                       "parked plus the operation's slide); default: the file's, else 10."),
-    click.option("--min-wheel-load-kN", "min_wheel_load_kN", type=float, default=None,
+    click.option("--min-wheel-load-kN", "min_wheel_load_kN", type=FINITE, default=None,
                  metavar="KN",
                  help="Smallest admissible load on any wheel [kN]; default: the file's, "
                       "else 0.5."),
@@ -164,7 +189,7 @@ def _parameters(params: ParameterSet, slope: float | None,
     help="Built-in plan name or a plan file (JSON, degrees/metres and seconds).",
 )
 @click.option(
-    "--rate", "rate_hz", type=click.FloatRange(min=0, min_open=True), default=100.0,
+    "--rate", "rate_hz", type=POSITIVE, default=100.0,
     show_default=True, metavar="HZ", help="Sampling rate of plan.csv set-points [Hz].",
 )
 @click.option(
@@ -219,7 +244,7 @@ def plan(plan_name: str, rate_hz: float, out_dir: Path, no_plots: bool,
 @PRETENSION_OPTION
 @DT_OPTION
 @DURATION_OPTION
-@click.option("--csv-rate", type=click.FloatRange(min=0, min_open=True), default=1000.0,
+@click.option("--csv-rate", type=POSITIVE, default=1000.0,
               show_default=True, metavar="HZ",
               help="Sampling rate of timeseries.csv [Hz]; the parquet file has every step.")
 @click.option("--fail-unsafe", is_flag=True,
@@ -256,7 +281,7 @@ def simulate(config: str | None, plan_name: str, slope: float | None,
 @SLOPE_OPTION
 @PRETENSION_OPTION
 @DT_OPTION
-@click.option("--max-hz", type=float, default=300.0, show_default=True, metavar="HZ",
+@click.option("--max-hz", type=FINITE, default=300.0, show_default=True, metavar="HZ",
               help="List modes up to this frequency [Hz].")
 def modes(config: str | None, plan_name: str, slope: float | None, pretension: float | None,
           dt: float, max_hz: float) -> None:
@@ -364,7 +389,6 @@ def envelope(config: str | None, plan_name: str, slopes: str,
                  parse_axis("pretension_kN", pretensions), out_dir=out_dir, dt=dt,
                  duration=duration, workers=workers, scheduler=scheduler,
                  with_map=not no_map, plots=not no_plots, echo=click.echo)
-    click.echo(f"wrote {out_dir}/")
 
 
 @cli.command()

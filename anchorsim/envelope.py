@@ -7,6 +7,7 @@ margins, the movement along the slope within its tolerance, every wheel loaded.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -32,46 +33,90 @@ def limits(row: dict[str, Any], req: Requirements) -> list[str]:
 
 @dataclass(frozen=True)
 class SlopeLimit:
-    """Result of the bisection on the slope for one setup."""
+    """The slopes at which one setup is safe: a scan, each change of verdict refined.
 
-    max_safe_slope_percent: float  # nan if not safe even at the lowest slope
-    limited_by: tuple[str, ...]  # criteria that fail just above it
+    Attributes
+    ----------
+    safe_slopes_percent : tuple of (float, float)
+        The safe intervals of slope [%], each end within ``tolerance_percent`` of where
+        the verdict changes (the model does not promise one interval: on gentle slopes the
+        rope can pull the machine uphill).
+    max_safe_slope_percent : float
+        The top of the highest safe interval; nan if no slope is safe.
+    limited_by : tuple of str
+        What fails just above it (or at every slope, if none is safe).
+    simulations : int
+    tolerance_percent : float
+    scan_step_percent : float
+        The scan's spacing: a safe (or unsafe) island narrower than it can be missed.
+    """
+
+    safe_slopes_percent: tuple[tuple[float, float], ...]
+    max_safe_slope_percent: float
+    limited_by: tuple[str, ...]
     simulations: int
     tolerance_percent: float
+    scan_step_percent: float
+
+    @property
+    def one_interval(self) -> bool:
+        return len(self.safe_slopes_percent) <= 1
 
 
 def max_safe_slope(params: ParameterSet, plan: MotionPlan, req: Requirements, *,
                    dt: float = DEFAULT_DT, duration: float | None = None, lo: float = 0.0,
-                   hi: float = 100.0, tol: float = 0.5,
+                   hi: float = 100.0, tol: float = 0.5, step: float = 5.0,
                    progress: Callable[[int], None] | None = None) -> SlopeLimit:
-    """Largest slope in [lo, hi] at which the setup is safe, by bisection on the model.
-
-    Assumes safety is lost only once as the slope rises (steeper is never safer).
-    """
+    """The safe slopes in [lo, hi] for one setup: the model on a scan every ``step`` %,
+    then each change of verdict between neighbours bisected to ``tol`` (no assumption
+    that steeper is never safer)."""
     n = 0
+    seen: dict[float, list[str]] = {}
 
     def check(slope: float) -> list[str]:
         nonlocal n
-        n += 1
-        if progress:
-            progress(n)
-        return limits(run_point(params, plan, {"slope_percent": slope}, dt, duration), req)
+        if slope not in seen:
+            n += 1
+            if progress:
+                progress(n)
+            seen[slope] = limits(run_point(params, plan, {"slope_percent": slope}, dt,
+                                           duration), req)
+        return seen[slope]
 
-    bad_hi = check(hi)
-    if not bad_hi:
-        return SlopeLimit(hi, (), n, tol)
-    bad_lo = check(lo)
-    if bad_lo:
-        return SlopeLimit(math.nan, tuple(bad_lo), n, tol)
-    failing = bad_hi
-    while hi - lo > tol:
-        mid = 0.5 * (lo + hi)
-        bad = check(mid)
-        if bad:
-            hi, failing = mid, bad
+    grid = list(np.unique(np.append(np.arange(lo, hi, step), hi)))
+    for x in grid:
+        check(float(x))
+    # Refine each change of verdict: (last slope with the left verdict, first with the
+    # right one) shrinks to within tol.
+    edges = []
+    for a, b in itertools.pairwise(grid):
+        a, b = float(a), float(b)
+        if (not check(a)) == (not check(b)):
+            continue
+        left_safe = not check(a)
+        while b - a > tol:
+            mid = 0.5 * (a + b)
+            if (not check(mid)) == left_safe:
+                a = mid
+            else:
+                b = mid
+        edges.append((a, b, left_safe))
+    # Intervals from the refined edges.
+    runs, start = [], (float(grid[0]) if not check(float(grid[0])) else None)
+    for a, b, left_safe in edges:
+        if left_safe:
+            runs.append((start, a))
+            start = None
         else:
-            lo = mid
-    return SlopeLimit(lo, tuple(failing), n, tol)
+            start = b
+    if start is not None:
+        runs.append((start, float(grid[-1])))
+    if runs:
+        top = runs[-1][1]
+        above = [s for s in sorted(seen) if s > top]
+        failing = tuple(check(above[0])) if above else ()
+        return SlopeLimit(tuple(runs), top, failing, n, tol, step)
+    return SlopeLimit((), math.nan, tuple(check(float(grid[-1]))), n, tol, step)
 
 
 def envelope_map(params: ParameterSet, plan: MotionPlan, req: Requirements,
@@ -179,15 +224,19 @@ def run_envelope(params: ParameterSet, plan: MotionPlan, req: Requirements,
     from .output import atomic_output_dir, check_output_dir, progress_bar, provenance, write_json
 
     check_output_dir(out_dir)
-    with tqdm(desc="largest safe slope", unit="run", disable=None) as bar:
+    with tqdm(desc="safe slopes", unit="run", disable=None) as bar:
         lim = max_safe_slope(params, plan, req, dt=dt, duration=duration,
                              progress=lambda n: bar.update(1))
     # The setup itself, at its own slope and pre-tension: the same verdict block as
     # summary.json and optimum.json.
     own = row_verdict(run_point(params, plan, {}, dt, duration), req)
     record: dict[str, Any] = {
-        "verdict": own.as_dict(), "max_safe_slope_percent": lim.max_safe_slope_percent,
-        "tolerance_percent": lim.tolerance_percent, "limited_by": list(lim.limited_by),
+        "verdict": own.as_dict(),
+        "safe_slopes_percent": [list(r) for r in lim.safe_slopes_percent],
+        "one_interval": lim.one_interval,
+        "max_safe_slope_percent": lim.max_safe_slope_percent,
+        "tolerance_percent": lim.tolerance_percent,
+        "scan_step_percent": lim.scan_step_percent, "limited_by": list(lim.limited_by),
         "simulations": lim.simulations + 1, "requirements": req.as_dict()}
     table = None
     if with_map:
@@ -199,8 +248,7 @@ def run_envelope(params: ParameterSet, plan: MotionPlan, req: Requirements,
         record["map_boundary"] = b.to_dict("records")
         if not b["one_interval"].all():
             record["note"] = ("the safe set is not one interval of slopes at every "
-                              "pre-tension (see map_boundary): the bisection's largest safe "
-                              "slope assumes it is; trust the map")
+                              "pre-tension of the map (see map_boundary)")
     with atomic_output_dir(out_dir) as tmp:
         if table is not None:
             write_envelope(tmp, table, req, params.name, plots=plots)

@@ -47,6 +47,14 @@ def check_output_dir(out: str | Path) -> None:
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise OutputFolderError(f"--out {out} exists and is not a folder")
+    parent = out.absolute().parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OutputFolderError(f"--out {out}: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputFolderError(f"--out {out}: cannot write in {parent} (permission denied); "
+                                "choose a folder you can write")
     if out.is_dir() and not _is_result_folder(out):
         foreign = sorted(e.name for e in out.iterdir())[:3]
         raise OutputFolderError(
@@ -168,3 +176,48 @@ def config_toml(params: Any, tables: dict[str, dict[str, Any]], comment: str) ->
     for name, values in tables.items():
         lines += ["", f"[{name}]", *(f"{k} = {_toml_value(v)}" for k, v in values.items())]
     return "\n".join(lines) + "\n"
+
+
+class TimeseriesWriter:
+    """A run's time series written as it is computed: ``timeseries.parquet`` (every row,
+    one row group per piece) and ``timeseries.csv`` (every ``csv_every``-th row of the
+    whole run), so a long run never holds its whole table."""
+
+    def __init__(self, folder: Path, csv_every: int) -> None:
+        self.folder, self.csv_every = Path(folder), max(1, int(csv_every))
+        self.rows = 0
+        self.csv_rows = 0
+        self._parquet: Any = None
+
+    def append(self, df: Any) -> None:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        table = pa.Table.from_pandas(df, preserve_index=False)
+        if self._parquet is None:
+            self._parquet = pq.ParquetWriter(self.folder / "timeseries.parquet", table.schema)
+        self._parquet.write_table(table)
+        first = (-self.rows) % self.csv_every  # the piece's first row on the csv grid
+        part = df.iloc[first :: self.csv_every]
+        part.to_csv(self.folder / "timeseries.csv", mode="a", header=self.rows == 0,
+                    index=False, float_format="%.9g")
+        self.rows += len(df)
+        self.csv_rows += len(part)
+
+    def close(self) -> None:
+        if self._parquet is not None:
+            self._parquet.close()
+            self._parquet = None
+
+
+def check_free_space(folder: Path, need_bytes: float, what: str) -> None:
+    """Refuse (exit 2) a result the disk under ``folder`` cannot hold, before the work."""
+    from .errors import OutputFolderError
+
+    probe = Path(folder)
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    free = shutil.disk_usage(probe).free
+    if need_bytes > free:
+        raise OutputFolderError(f"{what} needs about {need_bytes / 2**30:.3g} GiB on disk; "
+                                f"{probe} has {free / 2**30:.3g} GiB free")

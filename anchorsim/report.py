@@ -6,7 +6,6 @@ into the lines a forestry engineer reads first.
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -57,14 +56,21 @@ def format_envelope(params: ParameterSet, record: dict[str, Any]) -> str:
     v = record["verdict"]
     lines = [f"the setup itself ({params['slope_percent']:g} % slope, "
              f"{params['pretension_kN']:g} kN): " + verdict_line(v)]
-    s = record["max_safe_slope_percent"]
-    if s is None or (isinstance(s, float) and math.isnan(s)):
-        lines.append(f"not safe even on level ground: {', '.join(record['limited_by'])}")
+    runs = record["safe_slopes_percent"]
+    at = f"at {params['pretension_kN']:g} kN pre-tension"
+    if not runs:
+        lines.append(f"no slope from 0 to 100 % is safe {at}: "
+                     f"{', '.join(record['limited_by'])}")
     else:
-        lines.append(f"largest safe slope at {params['pretension_kN']:g} kN pre-tension: "
-                     f"{s:.1f} % (+-{record['tolerance_percent'] / 2:g}); "
+        shown = ", ".join(f"{a:.1f}-{b:.1f} %" for a, b in runs)
+        lines.append(f"safe slopes {at}: {shown} (ends within "
+                     f"{record['tolerance_percent']:g} %; scanned every "
+                     f"{record['scan_step_percent']:g} %)"
+                     + ("" if record["one_interval"] else
+                        " - not one interval: steeper is not always less safe"))
+        lines.append(f"largest safe slope {record['max_safe_slope_percent']:.1f} %; "
                      + (f"above it: {', '.join(record['limited_by'])}"
-                                       if record["limited_by"] else "safe over the whole range"))
+                        if record["limited_by"] else "safe up to 100 %"))
     if "map_boundary" in record:
         lines.append(pd.DataFrame(record["map_boundary"]).to_string(
             index=False, float_format=lambda x: f"{x:.1f}"))

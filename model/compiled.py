@@ -59,6 +59,24 @@ def _cpu_model() -> str:
     return platform.processor()
 
 
+def _writable(lib: Path) -> Path:
+    """``lib``, or the same name in a temporary cache when its folder cannot be written
+    (a read-only home, a full disk): the run goes on, compiling once per process."""
+    try:
+        lib.parent.mkdir(parents=True, exist_ok=True)
+        probe = lib.parent / f".probe-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+        return lib
+    except OSError as exc:
+        fallback = Path(tempfile.gettempdir()) / f"anchorsim-cache-{os.getuid()}"
+        fallback.mkdir(parents=True, exist_ok=True)
+        log.warning("cannot write the model cache %s (%s); using %s for this run (set "
+                    "ANCHORSIM_CACHE to a writable folder to keep compiled models)",
+                    lib.parent, exc.strerror or exc, fallback)
+        return fallback / lib.name
+
+
 def compile_function(fn: ca.Function) -> tuple[ca.Function, bool]:
     """A native-code version of ``fn`` (from the cache when present).
 
@@ -71,12 +89,15 @@ def compile_function(fn: ca.Function) -> tuple[ca.Function, bool]:
     lib = cache_dir() / f"{fn.name()}_{key}.so"
     if lib.exists():
         return ca.external(fn.name(), str(lib)), True
+    fallback = Path(tempfile.gettempdir()) / f"anchorsim-cache-{os.getuid()}" / lib.name
+    if fallback.exists():  # compiled by an earlier run that could not write the cache
+        return ca.external(fn.name(), str(fallback)), True
     cc = compiler()
     if cc is None:
         log.warning("no C compiler found: running the model in CasADi's virtual machine "
                     "(~8x slower); install gcc for full speed")
         return fn, False
-    lib.parent.mkdir(parents=True, exist_ok=True)
+    lib = _writable(lib)
     with tempfile.TemporaryDirectory(prefix="anchorsim-cg-") as tmp:
         src = Path(tmp) / f"{fn.name()}.c"
         gen = ca.CodeGenerator(src.name, {"with_header": False})

@@ -139,8 +139,10 @@ def integrate(integ: Integrator, x0: np.ndarray, inputs: Callable[[np.ndarray], 
               progress: Callable[[int], None] | None = None,
               bound: float = 1e3,
               stop: Callable[[np.ndarray], int | None] | None = None,
+              t0: float = 0.0,
               ) -> tuple[np.ndarray, np.ndarray]:
-    """States and outputs after each of ``n_steps`` steps of size ``h``.
+    """States and outputs after each of ``n_steps`` steps of size ``h`` (``t0``: the time
+    of ``x0``, for messages; ``inputs`` take the time from ``x0``).
 
     Returns ``X`` of shape ``(n_steps + 1, nx)`` (``X[0] = x0``) and ``Y`` of shape
     ``(n_steps, ny)`` (outputs at the end of each step).
@@ -183,7 +185,8 @@ def integrate(integ: Integrator, x0: np.ndarray, inputs: Callable[[np.ndarray], 
             bad = ~np.isfinite(X).all(axis=1) | (np.abs(X).max(axis=1) > bound)
             i = int(np.argmax(bad))
             what = "non-finite" if not np.isfinite(X[i]).all() else "unbounded"
-            raise DivergenceError(f"the state became {what} at t = {(done + i + 1) * h:.4f} s")
+            raise DivergenceError(f"the state became {what} at t = "
+                                  f"{t0 + (done + i + 1) * h:.4f} s")
         if stop is not None and (i := stop(outy[done : done + n])) is not None:
             n_steps = done + i + 1
             break

@@ -364,7 +364,7 @@ def species_parameters(species: Any, where: str) -> dict[str, float]:
     """The root-plate parameters of a species (``model.anchor_tree.SPECIES``)."""
     from .anchor_tree import SPECIES
 
-    if species not in SPECIES:
+    if not isinstance(species, str) or species not in SPECIES:
         close = difflib.get_close_matches(str(species), list(SPECIES), n=1)
         hint = f"; did you mean '{close[0]}'?" if close else ""
         raise ParameterError(f"{where}: unknown species '{species}' "

@@ -9,7 +9,8 @@ from matplotlib.figure import Figure
 
 from . import anchor_tree
 from .judge import Requirements
-from .simulation import SimulationResult, oscillation_ranges
+from .simulation import SimulationResult
+from .statistics import oscillation_ranges
 
 # The paper's four 0.05 s windows (Fig. S3-S5): boom alone, all four links, peak load,
 # telescope alone.

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+import os
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from functools import cache
 from typing import Any
@@ -18,8 +19,8 @@ from .harvester import HarvesterModel, build_model
 from .integrate import DivergenceError, Integrator, build_integrator, integrate
 from .modes import ModalAnalysis, parked_modes
 from .parameters import ParameterError, ParameterSet, load_parameters
-from .reference import TAB3
 from .statics import InitialState
+from .statistics import RunStatistics
 
 DEFAULT_DT = 1e-4  # [s] the paper's step
 
@@ -140,6 +141,10 @@ class SimulationResult:
     tipped : TipOver or None
         Set when the machine tipped over; the run ends there (``time[-1]``), short of the
         plan's duration.
+    reference : numpy.ndarray or None
+        The state displacements are measured from (the initial equilibrium); None: the
+        first row (a whole run). A segment of a long run (``simulate_segments``) holds only
+        its own rows and the run's initial state here.
     """
 
     time: np.ndarray
@@ -153,6 +158,7 @@ class SimulationResult:
     modal: ModalAnalysis
     compiled: bool
     tipped: TipOver | None = None
+    reference: np.ndarray | None = None
     _frame: dict = field(default_factory=dict, repr=False, compare=False)
 
     def output(self, name: str) -> np.ndarray:
@@ -162,7 +168,8 @@ class SimulationResult:
     def displacement(self, coordinate: str) -> np.ndarray:
         """A coordinate relative to the initial equilibrium [m or rad]."""
         i = INDEX[coordinate]
-        return self.states[:, i] - self.states[0, i]
+        ref = self.states[0] if self.reference is None else self.reference
+        return self.states[:, i] - ref[i]
 
     def plot(self, figure: str = "rope_tension"):
         """A figure of this run: ``rope_tension`` (Fig. 3), ``forces`` (Fig. 2),
@@ -217,77 +224,15 @@ class SimulationResult:
 
     def key_figures(self) -> dict[str, float]:
         """The figures a sweep records, straight from the arrays (no table built)."""
-        t = self.rope_tension * 1e-3
-        ranges = oscillation_ranges(t)
-        loads = self.wheel_loads
-        lift = self.output("boom_lifting_moment_N_m") * 1e-3
-        return {
-            "rope_tension_min_kN": float(t.min()),
-            "rope_tension_max_kN": float(t.max()),
-            "rope_tension_mean_kN": float(t.mean()),
-            "rope_tension_range_kN": float(ranges.max(initial=0.0)),
-            "rope_safety_factor_min": float(self.output("rope_safety_factor").min()),
-            "anchor_safety_factor_min": float(self.output("anchor_safety_factor").min()),
-            "harvester_slide_mm": float(self.displacement("body_x")[-1] * 1e3),
-            "min_wheel_load_kN": float(loads.min() * 1e-3),
-            "stability_margin_min": float(self.output("stability_margin").min()),
-            "tipped_over": self.tipped is not None,
-            # The run ends before the crane stops (a --duration shorter than the plan's
-            # moves) and not because the machine tipped: a verdict would cover less than
-            # the operation.
-            "partial": bool(self.tipped is None
-                            and self.time[-1] < self.plan.moves_end_time - 0.5 * self.dt),
-            "boom_lifting_moment_max_kNm": float(lift.max()),
-            "initial_rope_tension_kN": self.initial.rope_tension * 1e-3,
-            "initial_slide_mm": self.initial.slide * 1e3,
-            "initial_friction_saturated": bool(self.initial.friction_saturated),
-        }
+        stats = RunStatistics(frames=False)
+        stats.feed(self)
+        return stats.key_figures()
 
     def summary(self) -> dict[str, Any]:
         """Key figures (eqn. 12-18), Tab. 3 beside the paper and the initial state."""
-        df = self.frame()
-        kf = self.key_figures()
-        t = df["rope_tension_kN"]
-        ranges = oscillation_ranges(t.to_numpy())
-        out: dict[str, Any] = {
-            "rope_tension_kN": _mmm(t),
-            "rope_tension_range_kN": {"max": kf["rope_tension_range_kN"],
-                                      "mean": float(ranges.mean()) if ranges.size else 0.0},
-            "rope_stress_MPa": _mm(df["rope_stress_MPa"]),
-            "rope_safety_factor": _mm(df["rope_safety_factor"]),
-            "anchor_safety_factor": _mm(df["anchor_safety_factor"]),
-            "harvester_slide_mm": kf["harvester_slide_mm"],
-            "min_wheel_load_kN": kf["min_wheel_load_kN"],
-            "stability_margin_min": kf["stability_margin_min"],
-            "tipped_over": kf["tipped_over"],
-            "tip_over": ({"time_s": self.tipped.time_s, "side": self.tipped.side,
-                          "description": self.tipped.describe()} if self.tipped else None),
-            "operational_force_kN": _mmm(df["operational_force_kN"]),
-            "boom_lifting_moment_kNm": _mmm(df["boom_lifting_moment_kNm"]),
-            "initial_state": {
-                "rope_tension_kN": self.initial.rope_tension * 1e-3,
-                "friction_saturated": self.initial.friction_saturated,
-                "settled_slide_mm": self.initial.slide * 1e3,
-            },
-            "tab3": [
-                {"quantity": row, "unit": unit, "paper_min": lo, "paper_max": hi,
-                 "min": float(df[col].min()), "max": float(df[col].max())}
-                for col, row, lo, hi, unit in TAB3
-            ],
-            "time_step_s": self.dt,
-            "duration_s": float(self.time[-1]),
-            "rk4_step_bound_s": self.modal.rk4_step_bound(),
-            "compiled": self.compiled,
-        }
-        return out
-
-
-def _mm(s: pd.Series) -> dict[str, float]:
-    return {"min": float(s.min()), "max": float(s.max())}
-
-
-def _mmm(s: pd.Series) -> dict[str, float]:
-    return {**_mm(s), "mean": float(s.mean())}
+        stats = RunStatistics()
+        stats.feed(self)
+        return stats.summary()
 
 
 def _rope_direction_x(params: ParameterSet) -> float:
@@ -295,16 +240,73 @@ def _rope_direction_x(params: ParameterSet) -> float:
     return -math.sqrt(params["rope_length_m"] ** 2 - dy**2) / params["rope_length_m"]
 
 
-def oscillation_ranges(signal: np.ndarray) -> np.ndarray:
-    """Differences between adjacent extrema (paper eqn. 16)."""
-    d = np.diff(signal)
-    nz = np.flatnonzero(d != 0)
-    if nz.size < 2:
-        return np.zeros(0)
-    s = np.sign(d[nz])
-    turns = nz[1:][s[1:] != s[:-1]]  # index of the first step after a turn
-    extrema = signal[turns]
-    return np.abs(np.diff(extrema))
+@dataclass(frozen=True)
+class _Run:
+    """A validated run, ready to integrate."""
+
+    params: ParameterSet
+    plan: MotionPlan
+    dt: float
+    n_steps: int
+    model: HarvesterModel
+    integ: Integrator
+    init: InitialState
+    k: np.ndarray
+    modal: ModalAnalysis
+    u0: np.ndarray
+
+
+# Memory a run in memory takes per step [bytes]: its states and outputs, the stage inputs
+# (two distinct stage times per RK4 step, sampled once, then gathered per stage) and the
+# table (``frame``) built from them. The test
+# holds it above what the arrays really take.
+def step_bytes(model: HarvesterModel, integ: Integrator) -> int:
+    nx, ny, nu = integ.nx, integ.ny, 12
+    table = 1 + ny + len(COORDINATES) + 1 + len(LINKS)
+    return 8 * (nx + ny + nu * (2 + len(integ.nodes)) + table)
+
+
+def memory_budget_bytes() -> int:
+    """What one run may hold in memory: ``$ANCHORSIM_MEMORY_GB``, else half the machine's
+    memory (at most 2 GiB)."""
+    env = os.environ.get("ANCHORSIM_MEMORY_GB")
+    if env:
+        try:
+            value = float(env)
+        except ValueError:
+            raise ParameterError(f"ANCHORSIM_MEMORY_GB must be a number of GB, got {env!r}"
+                                 ) from None
+        if not (math.isfinite(value) and value > 0):
+            raise ParameterError(f"ANCHORSIM_MEMORY_GB must be > 0, got {env!r}")
+        return int(value * 2**30)
+    try:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        total = 4 * 2**30
+    return int(min(total / 2, 2 * 2**30))
+
+
+def steps_of(plan: MotionPlan, dt: float, duration: float | None) -> int:
+    """Steps of a run of ``duration`` (None: the plan's) at ``dt``, both checked."""
+    if not (math.isfinite(dt) and dt > 0):
+        raise ParameterError(f"time step must be a positive number of seconds, got {dt}")
+    duration = plan.total_duration if duration is None else duration
+    if not (math.isfinite(duration) and duration > 0):
+        raise ParameterError(f"duration must be a positive number of seconds, got {duration}")
+    return max(1, round(duration / dt))
+
+
+def _prepare(params: ParameterSet | str | None, plan: MotionPlan | str | None, dt: float,
+             duration: float | None, compile: bool) -> _Run:
+    params = params if isinstance(params, ParameterSet) else load_parameters(params)
+    plan = plan if isinstance(plan, MotionPlan) else load_plan(plan or "paper")
+    check_within(plan, crane_limits(params.values), f"plan '{plan.name}' on '{params.name}'")
+    n_steps = steps_of(plan, dt, duration)
+    model, integ = compiled_integrator(compile)
+    u0 = parked_inputs(plan)
+    init, k, modal = parked_modes(model, params, u0)
+    check_step(modal, dt)
+    return _Run(params, plan, dt, n_steps, model, integ, init, k, modal, u0)
 
 
 def simulate(
@@ -337,50 +339,83 @@ def simulate(
     Raises
     ------
     ParameterError, PlanError, UnstableStepError
-        Bad input; ``DivergenceError`` if the run diverges anyway.
+        Bad input, or a run that would not fit in memory (``memory_budget_bytes``; a long
+        run goes through ``simulate_segments``); ``DivergenceError`` if the run diverges.
     """
-    params = params if isinstance(params, ParameterSet) else load_parameters(params)
-    plan = plan if isinstance(plan, MotionPlan) else load_plan(plan or "paper")
-    check_within(plan, crane_limits(params.values), f"plan '{plan.name}' on '{params.name}'")
-    if not (math.isfinite(dt) and dt > 0):
-        raise ParameterError(f"time step must be a positive number of seconds, got {dt}")
-    duration = plan.total_duration if duration is None else duration
-    if not (math.isfinite(duration) and duration > 0):
-        raise ParameterError(f"duration must be a positive number of seconds, got {duration}")
-    n_steps = max(1, round(duration / dt))
-    model, integ = compiled_integrator(compile)
-    inputs = plan_inputs(plan)
-    u0 = parked_inputs(plan)
-    init, k, modal = parked_modes(model, params, u0)
-    check_step(modal, dt)
-    report = (lambda done: progress(done, n_steps)) if progress else None
-    try:
-        X, Y = integrate(integ, init.x0, inputs, k, dt, n_steps, progress=report,
-                         stop=tip_over_detector(model.output_names))
-    except DivergenceError as exc:
-        raise DivergenceError(
-            f"{exc}; the step {dt:g} s is within the linear stability bound "
-            f"{modal.rk4_step_bound():.3g} s, so "
-            f"the cause is nonlinear (e.g. a wheel lifting off or the machine tipping); try "
-            f"--dt {_nice_below(dt / 2):g} to check"
-        ) from None
-    y0 = np.asarray(model.outputs(init.x0, u0, init.p)).ravel()
-    time = np.arange(X.shape[0]) * dt
-    outputs = np.vstack([y0, Y])
-    return SimulationResult(
-        time=time,
-        states=X,
-        outputs=outputs,
-        output_names=model.output_names,
-        initial=init,
-        params=params,
-        plan=plan,
-        dt=dt,
-        modal=modal,
-        compiled=integ.compiled,
-        tipped=(tip_over(time, outputs, model.output_names) if X.shape[0] <= n_steps
-                else None),
-    )
+    run = _prepare(params, plan, dt, duration, compile)
+    need = run.n_steps * step_bytes(run.model, run.integ)
+    if need > memory_budget_bytes():
+        raise ParameterError(
+            f"a run of {run.n_steps * run.dt:g} s at {run.dt:g} s ({run.n_steps} steps) takes "
+            f"about {need / 2**30:.3g} GiB in memory, over the "
+            f"{memory_budget_bytes() / 2**30:.3g} GiB limit ($ANCHORSIM_MEMORY_GB); "
+            "simulate_segments streams it in bounded memory (the command line does)")
+    return next(_segments(run, run.n_steps, progress))
+
+
+def simulate_segments(
+    params: ParameterSet | str | None = None,
+    plan: MotionPlan | str | None = None,
+    *,
+    dt: float = DEFAULT_DT,
+    duration: float | None = None,
+    segment_steps: int = 50_000,
+    progress: Callable[[int, int], None] | None = None,
+    compile: bool = True,
+) -> Iterator[SimulationResult]:
+    """``simulate`` in pieces of at most ``segment_steps`` steps, each a
+    ``SimulationResult`` holding only its new rows (the first one also t = 0), with the
+    state carried over and displacements measured from the initial equilibrium
+    (``reference``): memory is bounded by one segment, however long the run. Feed the
+    pieces to ``statistics.RunStatistics`` for the whole run's figures. The last piece
+    ends at the duration, or where the machine tipped over.
+    """
+    run = _prepare(params, plan, dt, duration, compile)
+    return _segments(run, segment_steps, progress)
+
+
+def _segments(run: _Run, segment_steps: int,
+              progress: Callable[[int, int], None] | None) -> Iterator[SimulationResult]:
+    B = run.integ.steps
+    # Whole blocks per segment: the pieces then take exactly the steps of one long run.
+    per = max(B, segment_steps // B * B)
+    inputs = plan_inputs(run.plan)
+    stop = tip_over_detector(run.model.output_names)
+    x, done = run.init.x0, 0
+    reference = None if per >= run.n_steps else run.init.x0
+    while done < run.n_steps:
+        n = min(per, run.n_steps - done)
+        t0 = done * run.dt
+        report = (lambda d, done=done: progress(done + d, run.n_steps)) if progress else None
+        try:
+            X, Y = integrate(run.integ, x, _shifted(inputs, t0), run.k, run.dt, n,
+                             progress=report, stop=stop, t0=t0)
+        except DivergenceError as exc:
+            raise DivergenceError(
+                f"{exc}; the step {run.dt:g} s is within the linear stability bound "
+                f"{run.modal.rk4_step_bound():.3g} s, so the cause is nonlinear (e.g. a wheel "
+                f"lifting off or the machine tipping); try --dt {_nice_below(run.dt / 2):g} "
+                "to check") from None
+        time = (done + np.arange(X.shape[0])) * run.dt
+        if done == 0:
+            y0 = np.asarray(run.model.outputs(run.init.x0, run.u0, run.init.p)).ravel()
+            states, outputs = X, np.vstack([y0, Y])
+        else:  # the first row is the previous segment's last
+            states, outputs, time = X[1:], Y, time[1:]
+        tipped = (tip_over(time, outputs, run.model.output_names) if X.shape[0] <= n
+                  else None)
+        yield SimulationResult(
+            time=time, states=states, outputs=outputs, output_names=run.model.output_names,
+            initial=run.init, params=run.params, plan=run.plan, dt=run.dt, modal=run.modal,
+            compiled=run.integ.compiled, tipped=tipped, reference=reference)
+        if tipped is not None:
+            return
+        x, done = X[-1], done + n
+
+
+def _shifted(inputs: Callable[[np.ndarray], np.ndarray], t0: float
+             ) -> Callable[[np.ndarray], np.ndarray]:
+    return inputs if t0 == 0 else (lambda t: inputs(t + t0))
 
 
 def _nice_below(x: float) -> float:
@@ -392,5 +427,6 @@ def _nice_below(x: float) -> float:
     return 10.0 ** (e - 1)
 
 
-__all__ = ["SimulationResult", "TipOver", "UnstableStepError", "parked_inputs", "plan_inputs",
-           "simulate", "tip_over", "tip_over_detector"]
+__all__ = ["SimulationResult", "TipOver", "UnstableStepError", "memory_budget_bytes",
+           "parked_inputs", "plan_inputs", "simulate", "simulate_segments", "step_bytes",
+           "tip_over", "tip_over_detector"]

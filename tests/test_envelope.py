@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from anchorsim.cli import EXIT_OK, main
 from anchorsim.envelope import Requirements, limits, max_safe_slope
 from anchorsim.model.parameters import load_parameters
@@ -25,17 +27,43 @@ def test_limits_names_each_failing_criterion():
     assert limits({"computed": False, "error": "x"}, req) == ["not computed"]
 
 
-def test_bisection_brackets_the_largest_safe_slope():
+def test_the_scan_brackets_every_change_of_verdict():
     # The parked machine (a run shorter than a plan's moves is never judged safe): the
     # margins and the settling slide still change with the slope.
     params, plan, req = load_parameters("paper-fit"), load_plan("idle"), Requirements()
-    lim = max_safe_slope(params, plan, req, duration=1.5, tol=2.0)
+    lim = max_safe_slope(params, plan, req, duration=1.5, tol=2.0, step=10.0)
+    assert lim.safe_slopes_percent and lim.limited_by
     s = lim.max_safe_slope_percent
-    assert 0 < s < 100 and lim.limited_by
-    below = run_point(params, plan, {"slope_percent": s}, 1e-4, 1.5)
-    above = run_point(params, plan, {"slope_percent": s + lim.tolerance_percent}, 1e-4, 1.5)
-    assert limits(below, req) == []
-    assert limits(above, req) != []
+    assert 0 < s < 100 and s == lim.safe_slopes_percent[-1][1]
+    for lo, hi in lim.safe_slopes_percent:
+        for inside in (lo, hi):
+            assert limits(run_point(params, plan, {"slope_percent": inside}, 1e-4, 1.5),
+                          req) == []
+        if hi < 100:
+            assert limits(run_point(params, plan, {"slope_percent": hi + 2.0}, 1e-4, 1.5),
+                          req) != []
+        if lo > 0:
+            assert limits(run_point(params, plan, {"slope_percent": lo - 2.0}, 1e-4, 1.5),
+                          req) != []
+
+
+def test_a_safe_set_of_two_intervals_is_found_and_said(monkeypatch):
+    """Steeper is not always less safe (the rope can pull the machine uphill on gentle
+    slopes): the headline comes from what the model says at each slope."""
+    from anchorsim import envelope
+
+    def fake_limits(row, req):
+        x = row["slope_percent"]
+        return [] if 30 <= x <= 42 or 60 <= x <= 71 else ["slide"]
+
+    monkeypatch.setattr(envelope, "run_point", lambda p, pl, ov, dt, dur: ov)
+    monkeypatch.setattr(envelope, "limits", fake_limits)
+    lim = max_safe_slope(None, None, Requirements(), tol=0.5, step=5.0)
+    (a0, b0), (a1, b1) = lim.safe_slopes_percent
+    for got, true in ((a0, 30), (b0, 42), (a1, 60), (b1, 71)):
+        assert abs(got - true) <= 0.5
+    assert not lim.one_interval and lim.max_safe_slope_percent == pytest.approx(71, abs=0.5)
+    assert lim.limited_by == ("slide",)
 
 
 def test_envelope_command_writes_its_record(tmp_path):

@@ -11,6 +11,8 @@ from .errors import PlanError
 from .links import LINK_NAMES, LINKS, LinkMotion
 from .profile import LinkProfile, compute_profile
 
+MAX_GRID_POINTS = 2_000_000  # samples of a plan's set-points (13 columns; ~0.3 GB of CSV)
+
 
 @dataclass(frozen=True)
 class PlanSamples:
@@ -93,9 +95,16 @@ class MotionPlan:
         return PlanSamples(time=time, q=out[0], qd=out[1], qdd=out[2], qddd=out[3])
 
     def time_grid(self, rate_hz: float) -> np.ndarray:
-        """Uniform grid from 0 to ``total_duration`` inclusive at ``rate_hz`` [Hz]."""
-        n = round(self.total_duration * rate_hz)
-        return np.arange(n + 1) / rate_hz
+        """Uniform grid from 0 to ``total_duration`` inclusive at ``rate_hz`` [Hz]; a grid
+        of more than ``MAX_GRID_POINTS`` is refused (``PlanError``) before it is made."""
+        n = self.total_duration * rate_hz
+        if not n < MAX_GRID_POINTS:
+            raise PlanError(
+                f"plan '{self.name}': {self.total_duration:.6g} s at {rate_hz:g} Hz is "
+                f"{n:.3g} samples (about {n * 13 * 8 * 3 / 2**30:.3g} GiB to sample and "
+                f"write); at most {MAX_GRID_POINTS:.0e}: lower the rate or shorten the plan "
+                "(a link that starts very late or moves very slowly makes it long)")
+        return np.arange(round(n) + 1) / rate_hz
 
     def phase_table(self) -> list[dict[str, float | str]]:
         """Per link: the resolved phase durations, end time and peak speed (boundary units)."""

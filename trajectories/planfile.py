@@ -65,7 +65,8 @@ def _shortest_in_unit(x_si: float, scale: float) -> float:
 def _check_known(keys: Any, allowed: tuple[str, ...] | list[str], what: str, where: str) -> None:
     for key in keys:
         if key not in allowed:
-            raise PlanError(f"{where}: unknown {what} '{key}' (allowed: {', '.join(allowed)})"
+            shown = json.dumps(key, ensure_ascii=False)[1:-1]  # control characters escaped
+            raise PlanError(f"{where}: unknown {what} '{shown}' (allowed: {', '.join(allowed)})"
                             + _suggest(key, allowed))
 
 
@@ -175,12 +176,28 @@ def read_plan_file(path: str | Path) -> MotionPlan:
     except (OSError, UnicodeDecodeError) as exc:
         raise PlanError(f"{path}: cannot read the plan file ({exc})") from None
     try:
-        data = json.loads(text)
+        data = json.loads(text, object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as exc:
         raise PlanError(
             f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})"
         ) from None
+    except _DuplicateKey as exc:
+        raise PlanError(f"{path}: the key '{exc}' appears twice in one object (which one "
+                        "counts would be a guess)") from None
     return plan_from_dict(data, source=str(path))
+
+
+class _DuplicateKey(ValueError):
+    pass
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKey(key)
+        out[key] = value
+    return out
 
 
 def load_plan(name_or_path: str | Path) -> MotionPlan:

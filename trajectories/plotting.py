@@ -10,7 +10,8 @@ from .plan import MotionPlan
 
 def plot_plan(plan: MotionPlan, rate_hz: float = 1000.0) -> Figure:
     """Coordinate, speed and acceleration of the four links over time (boundary units)."""
-    s = plan.sample(plan.time_grid(rate_hz))
+    # Enough points for the eye, however long the plan.
+    s = plan.sample(plan.time_grid(min(rate_hz, 100_000 / max(plan.total_duration, 1e-9))))
     fig = Figure(figsize=(14, 7.5), layout="constrained")
     axes = fig.subplots(3, 4, sharex=True)
     rows = (("q", s.q, ""), ("speed", s.qd, "/s"), ("acceleration", s.qdd, "/s²"))

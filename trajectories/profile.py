@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from ruckig import InputParameter, Result, Ruckig, Trajectory
+from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
 
 from .errors import PlanError
 from .links import LinkMotion
@@ -158,7 +158,12 @@ def compute_profile(motion: LinkMotion, *, name: str = "link") -> LinkProfile:
     PlanError
         If Ruckig cannot compute the profile.
     """
-    result, trajectory = _ruckig_trajectory(motion)
+    try:
+        result, trajectory = _ruckig_trajectory(motion)
+    except RuckigError as exc:  # inputs it cannot plan (e.g. 1e16 rad away)
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise PlanError(f"link '{name}': Ruckig cannot plan this move ({first}); check its "
+                        "start, end and limits") from None
     if result not in (Result.Working, Result.Finished):
         raise PlanError(f"link '{name}': Ruckig could not compute a profile ({result})")
     prof = trajectory.profiles[0][0]

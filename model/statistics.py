@@ -1,0 +1,181 @@
+"""A run's figures from its segments: min, max and mean of every signal, the oscillation
+ranges (eqn. 16) across segment boundaries, the slide and the tip-over.
+
+One formula for a run held in memory (one segment) and a long run streamed to disk
+segment by segment, so both report the same numbers (tested).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .reference import TAB3
+
+if TYPE_CHECKING:
+    from .simulation import SimulationResult, TipOver
+
+
+class Extrema:
+    """The extrema of a signal fed in pieces: ``oscillation_ranges`` of the whole signal
+    equals ``ranges()`` after feeding it in any split."""
+
+    def __init__(self) -> None:
+        self.values: list[float] = []
+        self._last: float | None = None
+        self._sign = 0.0
+
+    def feed(self, x: np.ndarray) -> None:
+        x = np.asarray(x, dtype=float)
+        if self._last is not None:
+            x = np.concatenate([[self._last], x])
+        if x.size >= 2:
+            d = np.diff(x)
+            nz = np.flatnonzero(d != 0)
+            if nz.size:
+                s = np.sign(d[nz])
+                before = np.concatenate([[self._sign], s[:-1]])
+                turn = (before != 0) & (s != before)  # a turn: the diff changes sign
+                self.values.extend(x[nz[turn]].tolist())
+                self._sign = float(s[-1])
+        if x.size:
+            self._last = float(x[-1])
+
+    def ranges(self) -> np.ndarray:
+        """Differences between adjacent extrema."""
+        return np.abs(np.diff(np.asarray(self.values, dtype=float)))
+
+
+def oscillation_ranges(signal: np.ndarray) -> np.ndarray:
+    """Differences between adjacent extrema (paper eqn. 16)."""
+    e = Extrema()
+    e.feed(signal)
+    return e.ranges()
+
+
+class RunStatistics:
+    """Accumulates a run's segments (``SimulationResult`` pieces in time order, each
+    holding only its new rows) into the key figures and the summary of the whole run.
+
+    ``frames=True`` also keeps the min and max of every column of the segments' tables
+    (what ``summary`` needs beyond the key figures).
+    """
+
+    def __init__(self, frames: bool = True) -> None:
+        self.frames = frames
+        self.rows = 0
+        self._min = self._max = self._sum = None
+        self._fmin: Any = None
+        self._fmax: Any = None
+        self._fsum: Any = None
+        self.tension = Extrema()
+        self.last: SimulationResult | None = None
+        self.first: SimulationResult | None = None
+        self.tipped: TipOver | None = None
+
+    def feed(self, seg: SimulationResult) -> None:
+        y = seg.outputs
+        mn, mx, sm = y.min(axis=0), y.max(axis=0), y.sum(axis=0)
+        if self._min is None:
+            self._min, self._max, self._sum = mn, mx, sm
+            self.first = seg
+        else:
+            self._min = np.minimum(self._min, mn)
+            self._max = np.maximum(self._max, mx)
+            self._sum = self._sum + sm
+        if self.frames:
+            df = seg.frame()
+            fmn, fmx, fsm = df.min(), df.max(), df.sum()
+            if self._fmin is None:
+                self._fmin, self._fmax, self._fsum = fmn, fmx, fsm
+            else:
+                self._fmin = np.minimum(self._fmin, fmn)
+                self._fmax = np.maximum(self._fmax, fmx)
+                self._fsum = self._fsum + fsm
+        self.tension.feed(seg.rope_tension * 1e-3)
+        self.rows += y.shape[0]
+        self.last = seg
+        self.tipped = seg.tipped
+
+    def _out(self, which: np.ndarray, name: str) -> float:
+        return float(which[self.last.output_names.index(name)])
+
+    def key_figures(self) -> dict[str, float]:
+        """The figures a sweep records and the judge reads (``SimulationResult``)."""
+        last = self.last
+        names = [f"wheel{k}_load_N" for k in range(1, 7)]
+        ranges = self.tension.ranges()
+        t_end = float(last.time[-1])
+        init = last.initial
+        return {
+            "rope_tension_min_kN": self._out(self._min, "rope_tension_N") * 1e-3,
+            "rope_tension_max_kN": self._out(self._max, "rope_tension_N") * 1e-3,
+            "rope_tension_mean_kN": self._out(self._sum, "rope_tension_N") * 1e-3 / self.rows,
+            "rope_tension_range_kN": float(ranges.max(initial=0.0)),
+            "rope_safety_factor_min": self._out(self._min, "rope_safety_factor"),
+            "anchor_safety_factor_min": self._out(self._min, "anchor_safety_factor"),
+            "harvester_slide_mm": float(last.displacement("body_x")[-1] * 1e3),
+            "min_wheel_load_kN": min(self._out(self._min, n) for n in names) * 1e-3,
+            "stability_margin_min": self._out(self._min, "stability_margin"),
+            "tipped_over": self.tipped is not None,
+            # The run ends before the crane stops (a --duration shorter than the plan's
+            # moves) and not because the machine tipped: a verdict would cover less than
+            # the operation.
+            "partial": bool(self.tipped is None
+                            and t_end < last.plan.moves_end_time - 0.5 * last.dt),
+            "boom_lifting_moment_max_kNm": self._out(self._max, "boom_lifting_moment_N_m")
+            * 1e-3,
+            "initial_rope_tension_kN": init.rope_tension * 1e-3,
+            "initial_slide_mm": init.slide * 1e3,
+            "initial_friction_saturated": bool(init.friction_saturated),
+        }
+
+    def summary(self) -> dict[str, Any]:
+        """Key figures (eqn. 12-18), Tab. 3 beside the paper and the initial state."""
+        if not self.frames:
+            raise ValueError("summary() needs RunStatistics(frames=True)")
+        kf = self.key_figures()
+        last = self.last
+        ranges = self.tension.ranges()
+
+        def mm(col: str) -> dict[str, float]:
+            return {"min": float(self._fmin[col]), "max": float(self._fmax[col])}
+
+        def mmm(col: str) -> dict[str, float]:
+            return {**mm(col), "mean": float(self._fsum[col]) / self.rows}
+
+        tipped = self.tipped
+        return {
+            "rope_tension_kN": mmm("rope_tension_kN"),
+            "rope_tension_range_kN": {"max": kf["rope_tension_range_kN"],
+                                      "mean": float(ranges.mean()) if ranges.size else 0.0},
+            "rope_stress_MPa": mm("rope_stress_MPa"),
+            "rope_safety_factor": mm("rope_safety_factor"),
+            "anchor_safety_factor": mm("anchor_safety_factor"),
+            "harvester_slide_mm": kf["harvester_slide_mm"],
+            "min_wheel_load_kN": kf["min_wheel_load_kN"],
+            "stability_margin_min": kf["stability_margin_min"],
+            "tipped_over": kf["tipped_over"],
+            "tip_over": ({"time_s": tipped.time_s, "side": tipped.side,
+                          "description": tipped.describe()} if tipped else None),
+            "operational_force_kN": mmm("operational_force_kN"),
+            "boom_lifting_moment_kNm": mmm("boom_lifting_moment_kNm"),
+            "initial_state": {
+                "rope_tension_kN": last.initial.rope_tension * 1e-3,
+                "friction_saturated": last.initial.friction_saturated,
+                "settled_slide_mm": last.initial.slide * 1e3,
+            },
+            "tab3": [
+                {"quantity": row, "unit": unit, "paper_min": lo, "paper_max": hi,
+                 **mm(col)}
+                for col, row, lo, hi, unit in TAB3
+            ],
+            "time_step_s": last.dt,
+            "duration_s": float(last.time[-1]),
+            "rk4_step_bound_s": last.modal.rk4_step_bound(),
+            "compiled": last.compiled,
+        }
+
+
+__all__ = ["Extrema", "RunStatistics", "oscillation_ranges"]

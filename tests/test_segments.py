@@ -1,0 +1,113 @@
+"""Long runs in bounded memory: a run in segments takes exactly the steps of one long
+run, and its figures are those of the whole run."""
+
+import numpy as np
+import pytest
+
+from anchorsim.model.parameters import ParameterError
+from anchorsim.model.simulation import (
+    compiled_integrator,
+    simulate,
+    simulate_segments,
+    step_bytes,
+)
+from anchorsim.model.statistics import Extrema, RunStatistics, oscillation_ranges
+
+
+def _reference_ranges(signal):
+    """Eqn. 16 written out: every turn of the signal, then the differences."""
+    d = np.diff(signal)
+    nz = np.flatnonzero(d != 0)
+    if nz.size < 2:
+        return np.zeros(0)
+    s = np.sign(d[nz])
+    return np.abs(np.diff(signal[nz[1:][s[1:] != s[:-1]]]))
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_extrema_fed_in_pieces_equal_the_whole_signal(seed):
+    rng = np.random.default_rng(seed)
+    x = np.cumsum(rng.normal(size=500)).round(1)  # with flat stretches (equal neighbours)
+    whole = _reference_ranges(x)
+    np.testing.assert_array_equal(oscillation_ranges(x), whole)
+    cuts = np.sort(rng.choice(np.arange(1, 500), size=7, replace=False))
+    e = Extrema()
+    for piece in np.split(x, cuts):
+        e.feed(piece)
+    np.testing.assert_array_equal(e.ranges(), whole)
+
+
+def test_a_run_in_segments_is_the_whole_run():
+    whole = simulate("paper-fit", "paper", duration=2.0)
+    _, integ = compiled_integrator()
+    segs = list(simulate_segments("paper-fit", "paper", duration=2.0,
+                                  segment_steps=3 * integ.steps))
+    assert len(segs) > 3
+    states = np.vstack([s.states for s in segs])
+    time = np.concatenate([s.time for s in segs])
+    np.testing.assert_allclose(time, whole.time, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(states, whole.states, rtol=1e-9, atol=1e-12)
+    stats = RunStatistics()
+    for s in segs:
+        stats.feed(s)
+    kf, ref = stats.key_figures(), whole.key_figures()
+    assert kf.keys() == ref.keys()
+    for key, value in ref.items():
+        assert kf[key] == pytest.approx(value, rel=1e-9, abs=1e-9), key
+    summary, ref_summary = stats.summary(), whole.summary()
+    for row, ref_row in zip(summary["tab3"], ref_summary["tab3"], strict=True):
+        assert row["min"] == pytest.approx(ref_row["min"], rel=1e-9, abs=1e-9), row
+        assert row["max"] == pytest.approx(ref_row["max"], rel=1e-9, abs=1e-9), row
+    assert summary["rope_tension_kN"] == pytest.approx(ref_summary["rope_tension_kN"],
+                                                       rel=1e-9)
+
+
+def test_the_memory_estimate_covers_what_a_run_holds():
+    res = simulate("paper-fit", "paper", duration=0.5)
+    model, integ = compiled_integrator()
+    held = res.states.nbytes + res.outputs.nbytes + res.frame().memory_usage(deep=True).sum()
+    assert step_bytes(model, integ) * (res.time.size - 1) > held
+
+
+def test_a_run_that_would_not_fit_is_refused_with_the_figure(monkeypatch):
+    monkeypatch.setenv("ANCHORSIM_MEMORY_GB", "0.01")
+    with pytest.raises(ParameterError, match=r"takes about .* GiB in memory, over the 0\.01 GiB"):
+        simulate("paper-fit", "paper", duration=8.5)
+
+
+def test_the_command_line_streams_a_long_run_and_reports_what_it_would_in_memory(
+        tmp_path, monkeypatch):
+    """Scaled down: segments of 2,000 steps and 3,000 plotted rows stand for 50,000 and
+    100,000; the folder's figures equal the in-memory run's."""
+    import json
+
+    import pandas as pd
+
+    from anchorsim import api
+    from anchorsim.cli import EXIT_OK, main
+
+    monkeypatch.setattr(api, "SEGMENT_STEPS", 2_000)
+    monkeypatch.setattr(api, "PLOT_ROWS", 3_000)
+    out = tmp_path / "run"
+    assert main(["simulate", "--config", "paper-fit", "--duration", "1.0", "--csv-rate",
+                 "300", "--out", str(out)]) == EXIT_OK
+    whole = simulate("paper-fit", "paper", duration=1.0)
+    ts = pd.read_parquet(out / "timeseries.parquet")
+    pd.testing.assert_frame_equal(ts, whole.frame(), rtol=1e-9, atol=1e-9)
+    csv = pd.read_csv(out / "timeseries.csv")
+    np.testing.assert_allclose(csv["time_s"], whole.time[::33], atol=1e-9)  # 1/(300 * dt)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["plots_every_steps"] == 4  # 10,000 steps over 3,000 rows
+    ref = whole.summary()
+    assert summary["rope_tension_kN"] == pytest.approx(ref["rope_tension_kN"], rel=1e-9)
+    assert summary["harvester_slide_mm"] == pytest.approx(ref["harvester_slide_mm"], rel=1e-9)
+    assert (out / "fig3_rope_tension.png").stat().st_size > 0
+
+
+def test_a_result_the_disk_cannot_hold_is_refused_before_the_work(tmp_path, capsys):
+    from anchorsim.cli import EXIT_INPUT, main
+
+    out = tmp_path / "run"
+    # a year of operation: ~25 TB of time series
+    assert main(["simulate", "--duration", "3.2e7", "--out", str(out)]) == EXIT_INPUT
+    assert "GiB on disk" in capsys.readouterr().err and not out.exists()
