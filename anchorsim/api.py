@@ -127,7 +127,7 @@ def simulation_report(stats: RunStatistics, req: Requirements) -> dict[str, Any]
 
 
 SEGMENT_STEPS = 50_000  # steps held in memory at once (5 s at 0.1 ms)
-PLOT_ROWS = 100_000  # rows kept for the plots: every k-th step of a longer run
+PLOT_ROWS = 100_000  # rows kept for the plots (up to twice this): every k-th step
 # On disk per step: the parquet table (about 8 bytes per column before compression) and
 # the csv rows (about 12 characters per value).
 DISK_BYTES_PER_VALUE = 8
@@ -155,8 +155,7 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
     columns = 110  # the table's columns, about
     check_free_space(out_dir.parent, n_steps * columns * DISK_BYTES_PER_VALUE * (1 + 1.5 / every),
                      f"a run of {n_steps} steps")
-    plot_every = max(1, -(-n_steps // PLOT_ROWS))
-    kept: list[SimulationResult] = []
+    kept = _PlotRows(PLOT_ROWS)
     stats = RunStatistics()
     with progress_bar("simulating", "step", unit_scale=True, leave=False) as progress, \
             atomic_output_dir(out_dir) as tmp:
@@ -165,12 +164,11 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
             for seg in simulate_segments(params, plan, dt=dt, duration=duration,
                                          segment_steps=SEGMENT_STEPS, progress=progress):
                 stats.feed(seg)
-                first = (-writer.rows) % plot_every  # on the whole run's grid
                 writer.append(seg.frame())
-                kept.append(seg if plot_every == 1 else _every(seg, first, plot_every))
+                kept.add(seg)
         finally:
             writer.close()
-        res = kept[0] if len(kept) == 1 else _joined(kept)
+        res, plot_every = kept.result()
         report = simulation_report(stats, req)
         report["plots_every_steps"] = plot_every
         write_json(tmp / "summary.json", report)
@@ -188,29 +186,47 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
     return res
 
 
-def _every(seg: SimulationResult, first: int, k: int) -> SimulationResult:
-    """Every ``k``-th row of a segment, from row ``first``."""
-    import dataclasses
+class _PlotRows:
+    """Every k-th step of a run for its plots, k doubling whenever more than twice
+    ``limit`` rows are kept: at most 2 x ``limit`` rows, however long the run turns out
+    (a run may stop early, when the machine tips over)."""
 
-    sl = slice(first, None, k)
-    return dataclasses.replace(seg, time=seg.time[sl], states=seg.states[sl],
-                               outputs=seg.outputs[sl], _frame={},
-                               reference=seg.initial.x0 if seg.reference is None
-                               else seg.reference)
+    def __init__(self, limit: int) -> None:
+        self.limit, self.every = limit, 1
+        self.parts: list[SimulationResult] = []
 
+    def add(self, seg: SimulationResult) -> None:
+        self.parts.append(self._thin(seg))
+        while sum(p.time.size for p in self.parts) > 2 * self.limit:
+            self.every *= 2
+            self.parts = [self._thin(p) for p in self.parts]
 
-def _joined(parts: list[SimulationResult]) -> SimulationResult:
-    """Segments of one run as one result (displacements from the initial equilibrium)."""
-    import dataclasses
+    def _thin(self, seg: SimulationResult) -> SimulationResult:
+        import dataclasses
 
-    import numpy as np
+        import numpy as np
 
-    last = parts[-1]
-    return dataclasses.replace(
-        last, time=np.concatenate([p.time for p in parts]),
-        states=np.vstack([p.states for p in parts]),
-        outputs=np.vstack([p.outputs for p in parts]), _frame={},
-        reference=last.initial.x0)
+        keep = np.round(seg.time / seg.dt).astype(np.int64) % self.every == 0
+        if keep.all():
+            return seg
+        return dataclasses.replace(seg, time=seg.time[keep], states=seg.states[keep],
+                                   outputs=seg.outputs[keep], _frame={},
+                                   reference=seg.initial.x0)
+
+    def result(self) -> tuple[SimulationResult, int]:
+        """The kept rows as one result (displacements from the initial equilibrium)."""
+        import dataclasses
+
+        import numpy as np
+
+        if len(self.parts) == 1:
+            return self.parts[0], self.every
+        last = self.parts[-1]
+        return dataclasses.replace(
+            last, time=np.concatenate([p.time for p in self.parts]),
+            states=np.vstack([p.states for p in self.parts]),
+            outputs=np.vstack([p.outputs for p in self.parts]), _frame={},
+            reference=last.initial.x0), self.every
 
 
 def run_modes(params: ParameterSet, plan: MotionPlan | str):

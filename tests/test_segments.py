@@ -97,7 +97,7 @@ def test_the_command_line_streams_a_long_run_and_reports_what_it_would_in_memory
     csv = pd.read_csv(out / "timeseries.csv")
     np.testing.assert_allclose(csv["time_s"], whole.time[::33], atol=1e-9)  # 1/(300 * dt)
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["plots_every_steps"] == 4  # 10,000 steps over 3,000 rows
+    assert summary["plots_every_steps"] == 2  # 10,001 rows: halved once to stay <= 6,000
     ref = whole.summary()
     assert summary["rope_tension_kN"] == pytest.approx(ref["rope_tension_kN"], rel=1e-9)
     assert summary["harvester_slide_mm"] == pytest.approx(ref["harvester_slide_mm"], rel=1e-9)
