@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from anchorsim.model.judge import Requirements, judge
-from anchorsim.model.parameters import ParameterSet
+from anchorsim.model.parameters import ParameterError, ParameterSet
 from anchorsim.model.simulation import DEFAULT_DT, SimulationResult
 from anchorsim.model.simulation import simulate as _simulate
 from anchorsim.model.statistics import RunStatistics
@@ -133,16 +134,43 @@ PLOT_ROWS = 100_000  # rows kept for the plots (up to twice this): every k-th st
 DISK_BYTES_PER_VALUE = 8
 
 
+@dataclass(frozen=True)
+class Cycles:
+    """Repeat the plan there and back ``count`` times, state carried over
+    (``model.simulation.simulate_cycles``)."""
+
+    count: int
+    pause_s: float | None = None  # at rest after each leg; None: the plan's own rest
+    back: MotionPlan | None = None  # the way back; None: the plan played backwards
+
+
+def cycle_record(cycle: int, stats: RunStatistics, before_mm: float) -> dict[str, Any]:
+    """One cycle's figures (``summary.json`` ``cycles``): ``before_mm`` is the slide
+    accumulated before it [mm]."""
+    kf = stats.key_figures()
+    return {"cycle": cycle + 1,
+            "rope_tension_max_kN": kf["rope_tension_max_kN"],
+            "rope_tension_mean_kN": kf["rope_tension_mean_kN"],
+            "rope_safety_factor_min": kf["rope_safety_factor_min"],
+            "anchor_safety_factor_min": kf["anchor_safety_factor_min"],
+            "slide_mm": kf["harvester_slide_mm"] - before_mm,
+            "cumulative_slide_mm": kf["harvester_slide_mm"],
+            "min_wheel_load_kN": kf["min_wheel_load_kN"],
+            "stability_margin_min": kf["stability_margin_min"],
+            "tipped_over": kf["tipped_over"]}
+
+
 def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
                    duration: float | None, out_dir: Path, plots: bool = True,
                    csv_rate: float = 1000.0, requirements: Requirements | None = None,
-                   fail_unsafe: bool = False,
+                   fail_unsafe: bool = False, cycles: Cycles | None = None,
                    echo: Callable[[str], None] = print) -> SimulationResult:
     """Simulate, streaming the time series into the result folder (written atomically),
     judge and print the key figures. Memory stays bounded by one segment however long
     the run; a run longer than ``PLOT_ROWS`` steps is plotted (and returned) every k-th
-    step (summary.json ``plots_every_steps``)."""
-    from anchorsim.model.simulation import simulate_segments, steps_of
+    step (summary.json ``plots_every_steps``). With ``cycles``, the plan there and back
+    that many times; the verdict covers them all and summary.json lists each."""
+    from anchorsim.model.simulation import simulate_cycles, simulate_segments, steps_of
 
     from .errors import UnsafeResultError
     from .output import TimeseriesWriter, check_free_space
@@ -150,20 +178,36 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
     req = requirements or Requirements()
     check_output_dir(out_dir)  # before the work, not after it
     plan = plan if isinstance(plan, MotionPlan) else load_plan(plan)
-    n_steps = steps_of(plan, dt, duration)
+    if cycles is not None and duration is not None:
+        raise ParameterError("give a duration or a number of cycles, not both")
+    if cycles is None:
+        n_steps = steps_of(plan, dt, duration)
+        pieces = ((0, seg) for seg in simulate_segments(
+            params, plan, dt=dt, duration=duration, segment_steps=SEGMENT_STEPS,
+            progress=lambda d, n: progress(d, n)))
+    else:
+        rest = plan.total_duration - plan.moves_end_time
+        pause = rest if cycles.pause_s is None else cycles.pause_s
+        back = cycles.back or plan
+        n_steps = cycles.count * round((plan.moves_end_time + back.moves_end_time
+                                        + 2 * max(pause, 0.0)) / dt)
+        pieces = ((p.cycle, p.result) for p in simulate_cycles(
+            params, plan, cycles.count, pause_s=cycles.pause_s, back=cycles.back, dt=dt,
+            segment_steps=SEGMENT_STEPS, progress=lambda d, n: progress(d, n)))
     every = max(1, round(1.0 / (csv_rate * dt)))
     columns = 110  # the table's columns, about
     check_free_space(out_dir.parent, n_steps * columns * DISK_BYTES_PER_VALUE * (1 + 1.5 / every),
                      f"a run of {n_steps} steps")
     kept = _PlotRows(PLOT_ROWS)
     stats = RunStatistics()
+    per_cycle: dict[int, RunStatistics] = {}
     with progress_bar("simulating", "step", unit_scale=True, leave=False) as progress, \
             atomic_output_dir(out_dir) as tmp:
         writer = TimeseriesWriter(tmp, every)
         try:
-            for seg in simulate_segments(params, plan, dt=dt, duration=duration,
-                                         segment_steps=SEGMENT_STEPS, progress=progress):
+            for c, seg in pieces:
                 stats.feed(seg)
+                per_cycle.setdefault(c, RunStatistics(frames=False)).feed(seg)
                 writer.append(seg.frame())
                 kept.add(seg)
         finally:
@@ -171,12 +215,25 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
         res, plot_every = kept.result()
         report = simulation_report(stats, req)
         report["plots_every_steps"] = plot_every
+        if cycles is not None:
+            records, before = [], 0.0
+            for c in sorted(per_cycle):
+                records.append(cycle_record(c, per_cycle[c], before))
+                before = records[-1]["cumulative_slide_mm"]
+            report["cycles"] = records
+            report["cycle_plan"] = {"count": cycles.count, "pause_s": pause,
+                                    "back": plan_to_dict(cycles.back) if cycles.back
+                                    else "the plan played backwards in time"}
         write_json(tmp / "summary.json", report)
         names = []
         if plots:
-            from anchorsim.model.plotting import save_figures
+            from anchorsim.model.plotting import fig_cycles, save_figures
 
             names = save_figures(res, tmp, req)
+            if cycles is not None:
+                fig_cycles(report["cycles"], res.params, req).savefig(tmp / "fig_cycles.png",
+                                                                      dpi=110)
+                names.append("fig_cycles.png")
     echo(format_summary(report))
     echo(f"wrote {out_dir}/: timeseries.parquet ({writer.rows} rows), timeseries.csv "
          f"(every {every} steps), summary.json" + (f", {len(names)} plots" if names else "")

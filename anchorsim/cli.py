@@ -253,10 +253,19 @@ def plan(plan_name: str, rate_hz: float, out_dir: Path, no_plots: bool,
               default=Path("out/simulate"), show_default=True, metavar="DIR",
               help="Output folder.")
 @click.option("--no-plots", is_flag=True, help="Skip the PNG plots.")
+@click.option("--cycles", type=click.IntRange(min=1), default=None, metavar="N",
+              help="Repeat the plan there and back N times, the state carried over (the "
+              "verdict covers every cycle; summary.json lists each, fig_cycles.png).")
+@click.option("--pause-s", type=_Finite(-1e-300), default=None, metavar="SECONDS",
+              help="Rest after each leg of a cycle [s] (default: the plan's own rest after "
+              "its moves).")
+@click.option("--return-plan", default=None, metavar="FILE.json",
+              help="The way back of a cycle (default: the plan played backwards in time).")
 @requirement_options
 def simulate(config: str | None, plan_name: str, slope: float | None,
              pretension: float | None, dt: float, duration: float | None, csv_rate: float,
-             fail_unsafe: bool, out_dir: Path, no_plots: bool, requirements) -> None:
+             fail_unsafe: bool, out_dir: Path, no_plots: bool, cycles: int | None,
+             pause_s: float | None, return_plan: str | None, requirements) -> None:
     """Simulate one crane operation: rope tension, margins, displacements, wheel loads.
 
     With no options: the paper's baseline (Tab. 1 parameters, Tab. 2 motion, 0.1 ms).
@@ -264,15 +273,21 @@ def simulate(config: str | None, plan_name: str, slope: float | None,
     DIR/summary.json (key figures, Tab. 3 beside the paper, all inputs, version) and the
     plots of the paper's Fig. 2, 3, S3-S5 and S6.
     """
-    from .api import run_simulation
+    from anchorsim.trajectories import load_plan
+
+    from .api import Cycles, run_simulation
 
     run = _run_config(config)
     params = _parameters(run.params, slope, pretension)
+    if cycles is None and (pause_s is not None or return_plan is not None):
+        raise click.UsageError("--pause-s and --return-plan go with --cycles N")
+    repeat = None if cycles is None else Cycles(
+        cycles, pause_s, load_plan(return_plan) if return_plan else None)
     run_simulation(params, plan_name or run.plan, dt=dt,
-                   duration=duration if duration is not None else run.duration_s,
+                   duration=duration if duration is not None or repeat else run.duration_s,
                    out_dir=out_dir,
                    plots=not no_plots, csv_rate=csv_rate, requirements=requirements,
-                   fail_unsafe=fail_unsafe, echo=click.echo)
+                   fail_unsafe=fail_unsafe, cycles=repeat, echo=click.echo)
 
 
 @cli.command()

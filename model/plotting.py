@@ -9,6 +9,7 @@ from matplotlib.figure import Figure
 
 from . import anchor_tree
 from .judge import Requirements
+from .parameters import ParameterSet
 from .simulation import SimulationResult
 from .statistics import oscillation_ranges
 
@@ -126,6 +127,35 @@ def fig_wheel_loads(res: SimulationResult, req: Requirements | None = None) -> F
     ax.set_title("Wheel normal loads (0 = lifted off)")
     ax.grid(alpha=0.3)
     ax.legend(ncol=3, fontsize=8)
+    return fig
+
+
+def fig_cycles(cycles: list[dict], params: ParameterSet,
+               req: Requirements | None = None) -> Figure:
+    """Per cycle: the peak rope tension (with the rope's limit) and the slide along the
+    slope, cumulative (with the tolerance): does it shake down or ratchet on?"""
+    req = req or Requirements()
+    n = [c["cycle"] for c in cycles]
+    fig = Figure(figsize=(8, 5.5), layout="constrained")
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    ax1.plot(n, [c["rope_tension_max_kN"] for c in cycles], "o-", label="peak")
+    ax1.plot(n, [c["rope_tension_mean_kN"] for c in cycles], "s--", ms=4, label="mean")
+    ax1.axhline(params["rope_breaking_force_kN"] / req.rope_safety_factor, color="C3",
+                ls="--", label=f"rope limit T_r / [n_r={req.rope_safety_factor:g}]")
+    ax1.set_ylabel("rope tension [kN]")
+    ax1.grid(alpha=0.3)
+    ax1.legend(fontsize=8)
+    ax2.plot(n, [c["cumulative_slide_mm"] for c in cycles], "o-", label="cumulative")
+    ax2.bar(n, [c["slide_mm"] for c in cycles], color="C1", alpha=0.5, label="in the cycle")
+    for sign in (1, -1):
+        ax2.axhline(sign * req.slide_tolerance_mm, color="C3", ls="--",
+                    label="tolerance" if sign > 0 else None)
+    ax2.set_xlabel("cycle")
+    ax2.set_ylabel("slide along the slope [mm]")
+    ax2.grid(alpha=0.3)
+    ax2.legend(fontsize=8)
+    fig.suptitle(f"{len(cycles)} crane cycles at {params['slope_percent']:.1f} % slope "
+                 f"({params.name})")
     return fig
 
 

@@ -12,7 +12,15 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from anchorsim.trajectories import LINKS, MotionPlan, check_within, crane_limits, load_plan
+from anchorsim.trajectories import (
+    LINKS,
+    MotionPlan,
+    PlanError,
+    check_within,
+    crane_limits,
+    load_plan,
+    mirrored,
+)
 
 from .coordinates import COORDINATES, INDEX
 from .harvester import HarvesterModel, build_model
@@ -145,6 +153,8 @@ class SimulationResult:
         The state displacements are measured from (the initial equilibrium); None: the
         first row (a whole run). A segment of a long run (``simulate_segments``) holds only
         its own rows and the run's initial state here.
+    plan_t0 : float
+        When ``plan`` starts [s] (a later cycle's leg starts after the earlier ones).
     """
 
     time: np.ndarray
@@ -159,6 +169,7 @@ class SimulationResult:
     compiled: bool
     tipped: TipOver | None = None
     reference: np.ndarray | None = None
+    plan_t0: float = 0.0
     _frame: dict = field(default_factory=dict, repr=False, compare=False)
 
     def output(self, name: str) -> np.ndarray:
@@ -210,7 +221,7 @@ class SimulationResult:
                 cols[f"{c.name}_deg"] = np.degrees(d)
         e0x = _rope_direction_x(self.params)
         cols["winch_x_mm"] = cols["winch_mm"] * e0x
-        s = self.plan.sample(self.time)
+        s = self.plan.sample(self.time - self.plan_t0)
         for i, info in enumerate(LINKS):
             cols[f"{info.name}_q_{info.unit}"] = s.q[:, i] / info.to_si
         df = pd.DataFrame(cols)
@@ -376,28 +387,40 @@ def simulate_segments(
 
 def _segments(run: _Run, segment_steps: int,
               progress: Callable[[int, int], None] | None) -> Iterator[SimulationResult]:
+    """The run of ``run.plan`` in segments (one leg from the initial equilibrium)."""
+    yield from _leg(run, run.plan, run.init.x0, 0, run.n_steps, segment_steps,
+                    lambda d: progress(d, run.n_steps) if progress else None,
+                    whole=segment_steps >= run.n_steps)
+
+
+def _leg(run: _Run, plan: MotionPlan, x: np.ndarray, start: int, n_steps: int,
+         segment_steps: int, report: Callable[[int], None], whole: bool = False
+         ) -> Iterator[SimulationResult]:
+    """``n_steps`` steps of ``plan`` from state ``x`` at step ``start`` of the run (the
+    plan's time 0), in segments of whole blocks (the pieces take exactly the steps of one
+    long run). Each segment holds its new rows only; the run's first also t = 0."""
     B = run.integ.steps
-    # Whole blocks per segment: the pieces then take exactly the steps of one long run.
     per = max(B, segment_steps // B * B)
-    inputs = plan_inputs(run.plan)
+    inputs = plan_inputs(plan)
     stop = tip_over_detector(run.model.output_names)
-    x, done = run.init.x0, 0
-    reference = None if per >= run.n_steps else run.init.x0
-    while done < run.n_steps:
-        n = min(per, run.n_steps - done)
-        t0 = done * run.dt
-        report = (lambda d, done=done: progress(done + d, run.n_steps)) if progress else None
+    t_plan = start * run.dt
+    reference = None if whole else run.init.x0
+    done = 0
+    while done < n_steps:
+        n = min(per, n_steps - done)
+        t0 = (start + done) * run.dt
+        step0 = start + done
         try:
-            X, Y = integrate(run.integ, x, _shifted(inputs, t0), run.k, run.dt, n,
-                             progress=report, stop=stop, t0=t0)
+            X, Y = integrate(run.integ, x, _shifted(inputs, done * run.dt), run.k, run.dt, n,
+                             progress=lambda d, s=step0: report(s + d), stop=stop, t0=t0)
         except DivergenceError as exc:
             raise DivergenceError(
                 f"{exc}; the step {run.dt:g} s is within the linear stability bound "
                 f"{run.modal.rk4_step_bound():.3g} s, so the cause is nonlinear (e.g. a wheel "
                 f"lifting off or the machine tipping); try --dt {_nice_below(run.dt / 2):g} "
                 "to check") from None
-        time = (done + np.arange(X.shape[0])) * run.dt
-        if done == 0:
+        time = (step0 + np.arange(X.shape[0])) * run.dt
+        if step0 == 0:
             y0 = np.asarray(run.model.outputs(run.init.x0, run.u0, run.init.p)).ravel()
             states, outputs = X, np.vstack([y0, Y])
         else:  # the first row is the previous segment's last
@@ -406,11 +429,68 @@ def _segments(run: _Run, segment_steps: int,
                   else None)
         yield SimulationResult(
             time=time, states=states, outputs=outputs, output_names=run.model.output_names,
-            initial=run.init, params=run.params, plan=run.plan, dt=run.dt, modal=run.modal,
-            compiled=run.integ.compiled, tipped=tipped, reference=reference)
+            initial=run.init, params=run.params, plan=plan, dt=run.dt, modal=run.modal,
+            compiled=run.integ.compiled, tipped=tipped, reference=reference, plan_t0=t_plan)
         if tipped is not None:
             return
         x, done = X[-1], done + n
+
+
+@dataclass(frozen=True)
+class CycleSegment:
+    """A piece of a many-cycle run: which cycle (from 0) and leg ("there" or "back")."""
+
+    cycle: int
+    leg: str
+    result: SimulationResult
+
+
+def simulate_cycles(
+    params: ParameterSet | str | None,
+    plan: MotionPlan | str | None,
+    cycles: int,
+    *,
+    pause_s: float | None = None,
+    back: MotionPlan | None = None,
+    dt: float = DEFAULT_DT,
+    segment_steps: int = 50_000,
+    progress: Callable[[int, int], None] | None = None,
+    compile: bool = True,
+) -> Iterator[CycleSegment]:
+    """``cycles`` crane cycles, state carried over: each the plan ("there", e.g. from the
+    cutting to the stacking site) and the way back (``back``, default
+    ``trajectories.mirrored(plan)``), each leg followed by ``pause_s`` at rest (default:
+    the plan's own rest after its moves). In segments as ``simulate_segments``; stops
+    where the machine tips over.
+    """
+    if isinstance(cycles, bool) or not isinstance(cycles, int) or cycles < 1:
+        raise ParameterError(f"cycles must be a whole number >= 1, got {cycles!r}")
+    run = _prepare(params, plan, dt, None, compile)
+    there = run.plan
+    back = mirrored(there) if back is None else back
+    check_within(back, crane_limits(run.params.values), f"return plan '{back.name}'")
+    for name in there.links:
+        if abs(back.links[name].start - there.links[name].end) > 1e-9 or abs(
+                back.links[name].end - there.links[name].start) > 1e-9:
+            raise PlanError(f"return plan '{back.name}': link '{name}' must go from the "
+                            "plan's end pose back to its start pose")
+    pause = there.total_duration - there.moves_end_time if pause_s is None else pause_s
+    if not (math.isfinite(pause) and pause >= 0):
+        raise ParameterError(f"pause must be a number of seconds >= 0, got {pause_s!r}")
+    legs = [("there", there), ("back", back)]
+    lengths = [max(1, round((p.moves_end_time + pause) / run.dt)) for _, p in legs]
+    total = cycles * sum(lengths)
+    report = (lambda d: progress(d, total)) if progress else (lambda d: None)
+    x, start = run.init.x0, 0
+    for c in range(cycles):
+        for (leg, p), n in zip(legs, lengths, strict=True):
+            seg = None
+            for seg in _leg(run, p, x, start, n, segment_steps, report):
+                yield CycleSegment(c, leg, seg)
+                if seg.tipped is not None:
+                    return
+            x = seg.states[-1]
+            start += n
 
 
 def _shifted(inputs: Callable[[np.ndarray], np.ndarray], t0: float
@@ -427,6 +507,6 @@ def _nice_below(x: float) -> float:
     return 10.0 ** (e - 1)
 
 
-__all__ = ["SimulationResult", "TipOver", "UnstableStepError", "memory_budget_bytes",
-           "parked_inputs", "plan_inputs", "simulate", "simulate_segments", "step_bytes",
-           "tip_over", "tip_over_detector"]
+__all__ = ["CycleSegment", "SimulationResult", "TipOver", "UnstableStepError",
+           "memory_budget_bytes", "parked_inputs", "plan_inputs", "simulate", "simulate_cycles",
+           "simulate_segments", "step_bytes", "tip_over", "tip_over_detector"]

@@ -122,8 +122,8 @@ class RunStatistics:
             # The run ends before the crane stops (a --duration shorter than the plan's
             # moves) and not because the machine tipped: a verdict would cover less than
             # the operation.
-            "partial": bool(self.tipped is None
-                            and t_end < last.plan.moves_end_time - 0.5 * last.dt),
+            "partial": bool(self.tipped is None and t_end - last.plan_t0
+                            < last.plan.moves_end_time - 0.5 * last.dt),
             "boom_lifting_moment_max_kNm": self._out(self._max, "boom_lifting_moment_N_m")
             * 1e-3,
             "initial_rope_tension_kN": init.rope_tension * 1e-3,

@@ -7,7 +7,7 @@ from .errors import PlanError
 from .kinematics import CraneGeometry, head_kinematics, head_kinematics_function, head_position
 from .limits import DriveLimits, check_within, crane_limits
 from .links import LINK_BY_NAME, LINK_NAMES, LINKS, LinkInfo, LinkMotion
-from .plan import MotionPlan, PlanSamples
+from .plan import MotionPlan, PlanSamples, mirrored
 from .planfile import (
     BUILTIN_PLANS,
     dumps_plan,
@@ -40,6 +40,7 @@ __all__ = [
     "head_kinematics_function",
     "head_position",
     "load_plan",
+    "mirrored",
     "plan_from_dict",
     "plan_to_dict",
     "read_plan_file",

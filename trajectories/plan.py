@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import numpy as np
@@ -124,3 +124,17 @@ class MotionPlan:
                 }
             )
         return rows
+
+
+def mirrored(plan: MotionPlan) -> MotionPlan:
+    """The way back: every link returns from its end to its start, the motion of ``plan``
+    played backwards in time (q_back(t) = q(D - t), D the moves' end): each link starts at
+    D minus its forward end, with its acceleration and braking limits swapped."""
+    d = plan.moves_end_time
+    links = {}
+    for name, m in plan.links.items():
+        start = d - plan.profiles[name].end_time if m.distance else 0.0
+        links[name] = replace(m, start_time=start, start=m.end, end=m.start,
+                              max_acceleration=m.max_braking, max_braking=m.max_acceleration)
+    return MotionPlan(links=links, duration=plan.duration, name=f"{plan.name} (back)",
+                      description=f"the way back of '{plan.name}', played backwards in time")

@@ -1,0 +1,58 @@
+"""Many crane cycles: the way back, the state carried over, the figures per cycle."""
+
+import json
+
+import numpy as np
+import pytest
+
+from anchorsim.cli import EXIT_INPUT, EXIT_OK, main
+from anchorsim.model.simulation import simulate, simulate_cycles
+from anchorsim.trajectories import load_plan, mirrored
+
+
+@pytest.mark.parametrize("name", ["paper", "idle"])
+def test_the_way_back_is_the_plan_played_backwards(name):
+    there = load_plan(name)
+    back = mirrored(there)
+    d = there.moves_end_time
+    t = np.linspace(0, d, 2001)
+    fwd, rev = there.sample(d - t), back.sample(t)
+    np.testing.assert_allclose(rev.q, fwd.q, atol=1e-9)
+    np.testing.assert_allclose(rev.qd, -fwd.qd, atol=1e-9)
+    assert back.moves_end_time == pytest.approx(d, abs=1e-9)
+    for n, m in there.links.items():
+        assert back.links[n].start == m.end and back.links[n].end == m.start
+
+
+def test_idle_cycles_are_one_long_parked_run():
+    """Nothing moves: three cycles carry the state over exactly as one run of the same
+    length (the legs' time bookkeeping and the carried state, step for step)."""
+    pieces = list(simulate_cycles("paper-fit", "idle", 3, pause_s=0.3, segment_steps=1000))
+    assert {p.cycle for p in pieces} == {0, 1, 2}
+    assert [p.leg for p in pieces][0] == "there" and [p.leg for p in pieces][-1] == "back"
+    states = np.vstack([p.result.states for p in pieces])
+    time = np.concatenate([p.result.time for p in pieces])
+    whole = simulate("paper-fit", "idle", duration=6 * 0.3)
+    np.testing.assert_allclose(time, whole.time, atol=1e-12)
+    np.testing.assert_allclose(states, whole.states, rtol=1e-9, atol=1e-12)
+
+
+def test_the_summary_has_each_cycle_and_the_verdict_covers_them_all(tmp_path):
+    out = tmp_path / "cyc"
+    assert main(["simulate", "--config", "paper-fit", "--plan", "idle", "--cycles", "2",
+                 "--pause-s", "0.4", "--out", str(out)]) == EXIT_OK
+    s = json.loads((out / "summary.json").read_text())
+    cycles = s["cycles"]
+    assert [c["cycle"] for c in cycles] == [1, 2]
+    assert cycles[-1]["cumulative_slide_mm"] == pytest.approx(s["harvester_slide_mm"])
+    assert sum(c["slide_mm"] for c in cycles) == pytest.approx(s["harvester_slide_mm"])
+    assert min(c["rope_safety_factor_min"] for c in cycles) == pytest.approx(
+        s["rope_safety_factor"]["min"])
+    assert s["duration_s"] == pytest.approx(4 * 0.4)
+    assert s["verdict"]["safe"] and (out / "fig_cycles.png").stat().st_size > 0
+
+
+def test_cycle_options_without_cycles_are_refused(tmp_path):
+    assert main(["simulate", "--pause-s", "1", "--out", str(tmp_path / "o")]) == EXIT_INPUT
+    assert main(["simulate", "--cycles", "2", "--duration", "3",
+                 "--out", str(tmp_path / "o")]) == EXIT_INPUT
