@@ -116,6 +116,28 @@ def main() -> None:
           f"{py_s / run_s:.1f}x slower than ours")
     print(f"(c) solve_ivp RK45 at equal accuracy: {ivp_s:.1f} s ({ivp_note}) -> "
           f"{ivp_s / run_s:.0f}x slower than ours (target >= 100x)")
+    # (d) many cycles: the idle plan there and back, 10 cycles of 2 x 8.5 s, in segments
+    # with the per-cycle figures, against 170 s of one parked run in memory.
+    from anchorsim.model.statistics import RunStatistics
+
+    def cycles() -> None:
+        per: dict[int, RunStatistics] = {}
+        for piece in simulation.simulate_cycles("paper", "idle", 10):
+            per.setdefault(piece.cycle, RunStatistics(frames=False)).feed(piece.result)
+        [st.key_figures() for st in per.values()]
+
+    def one_run() -> None:
+        st = RunStatistics(frames=False)
+        for seg in simulation.simulate_segments("paper", "idle", duration=170.0):
+            st.feed(seg)
+        st.key_figures()
+
+    cyc_s = timed(cycles)
+    one_s = timed(one_run)
+    print(f"(d) 10 cycles (idle plan there and back, 170 s, in 5 s segments with per-cycle "
+          f"figures): {cyc_s:.2f} s vs one 170 s run in segments {one_s:.2f} s (ratio "
+          f"{cyc_s / one_s:.2f}); RTF {170 / cyc_s:.1f}x vs the baseline's "
+          f"{T_END / run_s:.1f}x")
 
 
 def _c_loop(step: ca.Function, x0: np.ndarray, U: np.ndarray, k: np.ndarray) -> float:

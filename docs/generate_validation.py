@@ -1,10 +1,11 @@
 """Write docs/validation.md: our results beside the paper's, and why they differ.
 
-Run: ``.venv/bin/python docs/generate_validation.py`` (about half a minute).
+Run: ``.venv/bin/python docs/generate_validation.py`` (about a minute).
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -246,6 +247,96 @@ def stability_section(runs: dict, img: Path) -> list[str]:
     return out
 
 
+CYCLES = 10
+
+
+def cycles_section(img: Path) -> list[str]:
+    """Does the slide shake down or ratchet on over many cycles (locked winch)?"""
+    import matplotlib.pyplot as plt
+
+    from anchorsim.api import cycle_record
+    from anchorsim.model.simulation import simulate_cycles
+    from anchorsim.model.statistics import RunStatistics
+
+    plan = load_plan(DOCS.parent / "examples" / "paper-half-speed.json")
+    per: dict[int, RunStatistics] = {}
+    for piece in simulate_cycles("paper-fit", plan, CYCLES, pause_s=1.0):
+        per.setdefault(piece.cycle, RunStatistics(frames=False)).feed(piece.result)
+    rows, before = [], 0.0
+    for c in sorted(per):
+        rows.append(cycle_record(c, per[c], before))
+        before = rows[-1]["cumulative_slide_mm"]
+    # Step convergence of the slide, the most step-sensitive figure (one cycle, dt / 2).
+    fine = RunStatistics(frames=False)
+    for piece in simulate_cycles("paper-fit", plan, 1, pause_s=1.0, dt=5e-5):
+        fine.feed(piece.result)
+    fine_slide = fine.key_figures()["harvester_slide_mm"]
+    ratios = [b["slide_mm"] / a["slide_mm"] for a, b in itertools.pairwise(rows)
+              if a["slide_mm"] > 0]
+    q = float(np.mean(ratios[-4:]))
+    rest = rows[-1]["slide_mm"] * q / (1 - q) if q < 1 else math.inf
+    fig, axs = plt.subplots(1, 2, figsize=(11, 3.8), constrained_layout=True)
+    n = [r["cycle"] for r in rows]
+    axs[0].plot(n, [r["rope_tension_max_kN"] for r in rows], "o-", label="peak")
+    axs[0].plot(n, [r["rope_tension_mean_kN"] for r in rows], "s--", label="mean")
+    axs[0].set_ylabel("rope tension [kN]")
+    axs[1].bar(n, [r["slide_mm"] for r in rows], color="C1", alpha=0.6, label="in the cycle")
+    axs[1].plot(n, [r["cumulative_slide_mm"] for r in rows], "o-", label="cumulative")
+    axs[1].set_ylabel("slide down the slope [mm]")
+    for ax in axs:
+        ax.set_xlabel("cycle")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"paper-fit, 30 deg, locked winch at 10 kN: {CYCLES} cycles of the Tab. 2 "
+                 "plan at half speed, there and back")
+    fig.savefig(img / "cycles.png", dpi=100)
+    plt.close(fig)
+    out = [
+        "## 7. Many cycles with a locked winch: shake-down or ratchet?",
+        "",
+        f"The Tab. 2 plan tips `paper-fit` over (section 6), so the cycles run it at half "
+        f"speed and a quarter of the accelerations ({plan.moves_end_time:g} s each way, "
+        "the same path; it does not tip), there and back with 1 s at rest after each leg, "
+        f"{CYCLES} times, the winch locked after pre-tensioning to 10 kN "
+        "(`simulate_cycles`; the command line: `anchorsim simulate --config paper-fit "
+        "--plan examples/paper-half-speed.json --cycles 10 --pause-s 1`). Halving the step "
+        f"moves the first cycle's slide from {rows[0]['slide_mm']:.3f} to "
+        f"{fine_slide:.3f} mm.",
+        "",
+        "| cycle | peak tension [kN] | mean [kN] | anchor margin | slide in the cycle [mm] | "
+        "cumulative [mm] | lightest wheel [kN] | stability margin |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        out.append(f"| {r['cycle']} | {r['rope_tension_max_kN']:.1f} | "
+                   f"{r['rope_tension_mean_kN']:.1f} | {r['anchor_safety_factor_min']:.2f} | "
+                   f"{r['slide_mm']:.1f} | {r['cumulative_slide_mm']:.1f} | "
+                   f"{r['min_wheel_load_kN']:.2f} | {r['stability_margin_min']:.3f} |")
+    out += [
+        "",
+        "![cycles](img/cycles.png)",
+        "",
+        f"It shakes down, slowly: each cycle the crane's inertial loads push the wheels past "
+        f"their friction limit and the machine slips down; the locked rope stretches and its "
+        f"tension, locked in by the friction at rest, rises from cycle to cycle, until the "
+        f"cyclic load no longer overcomes the friction. The slide per cycle falls by a factor "
+        f"of about {q:.2f} per cycle over the last cycles; summed as a geometric series, "
+        f"another {rest:.0f} mm would follow ({rows[-1]['cumulative_slide_mm'] + rest:.0f} mm "
+        f"in all). The price is the tension: the mean rises from "
+        f"{rows[0]['rope_tension_mean_kN']:.1f} to {rows[-1]['rope_tension_mean_kN']:.1f} kN "
+        f"and the peak from {rows[0]['rope_tension_max_kN']:.1f} to "
+        f"{rows[-1]['rope_tension_max_kN']:.1f} kN, so the anchor margin falls from "
+        f"{rows[0]['anchor_safety_factor_min']:.2f} to "
+        f"{rows[-1]['anchor_safety_factor_min']:.2f}; the rope's pull unloads the lightest "
+        f"wheel, from {rows[0]['min_wheel_load_kN']:.2f} to "
+        f"{rows[-1]['min_wheel_load_kN']:.2f} kN. A one-cycle verdict misses both: the "
+        "first cycle's figures are the mildest. Whether a constant-pull winch stops the "
+        "slide earlier is not answered yet (the winch modes are the next part of this work).",
+        "",
+    ]
+    return out
+
+
 def main() -> None:
     runs = {name: simulate(name) for name in SETS}
     fine = simulate("paper-fit", dt=5e-5)
@@ -388,6 +479,7 @@ def main() -> None:
     ]
     lines += fig4_section(img)
     lines += stability_section(runs, img)
+    lines += cycles_section(img)
     (DOCS / "validation.md").write_text("\n".join(lines))
     print(f"wrote {DOCS / 'validation.md'}")
 

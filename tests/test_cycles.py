@@ -29,7 +29,7 @@ def test_idle_cycles_are_one_long_parked_run():
     length (the legs' time bookkeeping and the carried state, step for step)."""
     pieces = list(simulate_cycles("paper-fit", "idle", 3, pause_s=0.3, segment_steps=1000))
     assert {p.cycle for p in pieces} == {0, 1, 2}
-    assert [p.leg for p in pieces][0] == "there" and [p.leg for p in pieces][-1] == "back"
+    assert pieces[0].leg == "there" and pieces[-1].leg == "back"
     states = np.vstack([p.result.states for p in pieces])
     time = np.concatenate([p.result.time for p in pieces])
     whole = simulate("paper-fit", "idle", duration=6 * 0.3)
