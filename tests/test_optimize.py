@@ -281,30 +281,32 @@ def test_the_incumbent_prefers_feasible_then_the_lowest_peak():
 @pytest.mark.slow
 def test_timing_optimum_lowers_the_peak_and_keeps_the_machine_limits(tmp_path):
     """Timing only (pre-tension fixed): the best plan found is gentler than the baseline,
-    every link within its machine limits and the cycle time, and it reproduces at 0.1 ms."""
+    every link within its machine limits and the cycle time, and it reproduces at 0.1 ms
+    (the result objects of ``optimize_and_check``, not the CLI's files)."""
+    from anchorsim.optimization import optimize_and_check
+
     site_file = tmp_path / "site.toml"
     site_file.write_text(SMALL_TASK.replace("pretension_kN = 20", "pretension_kN = 12"))
-    out = tmp_path / "opt"
-    rc = main(["optimize", "--site", str(site_file), "--timing-only", "--max-iter", "8",
-               "--out", str(out)])
-    rec = json.loads((out / "optimum.json").read_text())
-    assert rc == 0, rec["diagnosis"]
-    assert rec["status"] in ("optimal", "feasible")
-    for png in ("rope_tension", "requirements", "link_profiles"):
-        assert (out / f"{png}_before_after.png").stat().st_size > 10_000
-    assert rec["pretension_kN"] == pytest.approx(12.0)
-    assert rec["peak_rope_tension_kN"] < rec["baseline_peak_rope_tension_kN"] - 0.5
+    site = load_site(site_file)
+    res = optimize_and_check(site, "timing", max_iter=8)
+    opt, rec = res.optimum, res.record
+    assert res.feasible, rec["diagnosis"]
+    assert opt.candidate.pretension_kN == pytest.approx(12.0)
+    peak = res.check.key_figures()["rope_tension_max_kN"]
+    assert peak < res.baseline.key_figures()["rope_tension_max_kN"] - 0.5
+    assert peak == pytest.approx(opt.measures["true_peak_kN"], rel=0.01)  # 0.1 ms vs NLP
     # Judged beyond the cycle too (the boom stops hard just before it, and the residual
     # sway after the stop raised the tension above the in-cycle peak when it was not).
-    assert rec["after_the_moves"]["duration_s"] == 2.0
-    assert abs(rec["reproduction"]["relative_difference"]) < 0.01
-    site = load_site(site_file)
-    boom = rec["links"]["boom"]
-    assert boom["end_time_s"] <= site.cycle_time + 1e-9
-    lim = site.links["boom"]
-    assert boom["max_speed_deg_s"] <= lim.max_speed / DEG * (1 + 1e-3)
-    assert boom["max_acceleration_deg_s2"] <= lim.max_acceleration / DEG * (1 + 1e-3)
-    assert boom["max_braking_deg_s2"] <= lim.max_braking / DEG * (1 + 1e-3)
+    assert res.check.time[-1] == pytest.approx(site.cycle_time + site.settle_time)
+    for n in LINK_NAMES:
+        m, lim, prof = opt.plan.links[n], site.links[n], opt.plan.profiles[n]
+        assert prof.end_time <= site.cycle_time + 1e-9
+        assert m.max_speed <= lim.max_speed * (1 + 1e-3)
+        assert m.max_acceleration <= lim.max_acceleration * (1 + 1e-3)
+        assert m.max_braking <= lim.max_braking * (1 + 1e-3)
+    fig = res.plot()
+    assert fig.axes and fig.axes[0].lines  # before and after
+
 
 @pytest.mark.slow
 def test_an_unreachable_requirement_is_diagnosed_not_claimed(tmp_path, capsys):
