@@ -185,15 +185,16 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
         pieces = ((0, seg) for seg in simulate_segments(
             params, plan, dt=dt, duration=duration, segment_steps=SEGMENT_STEPS,
             progress=lambda d, n: progress(d, n)))
-    else:
+    else:  # simulate_cycles checks its inputs before it returns the pieces
+        legs = simulate_cycles(params, plan, cycles.count, pause_s=cycles.pause_s,
+                               back=cycles.back, dt=dt, segment_steps=SEGMENT_STEPS,
+                               progress=lambda d, n: progress(d, n))
         rest = plan.total_duration - plan.moves_end_time
         pause = rest if cycles.pause_s is None else cycles.pause_s
         back = cycles.back or plan
         n_steps = cycles.count * round((plan.moves_end_time + back.moves_end_time
-                                        + 2 * max(pause, 0.0)) / dt)
-        pieces = ((p.cycle, p.result) for p in simulate_cycles(
-            params, plan, cycles.count, pause_s=cycles.pause_s, back=cycles.back, dt=dt,
-            segment_steps=SEGMENT_STEPS, progress=lambda d, n: progress(d, n)))
+                                        + 2 * pause) / dt)
+        pieces = ((p.cycle, p.result) for p in legs)
     every = max(1, round(1.0 / (csv_rate * dt)))
     columns = 110  # the table's columns, about
     check_free_space(out_dir.parent, n_steps * columns * DISK_BYTES_PER_VALUE * (1 + 1.5 / every),
@@ -207,7 +208,9 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
         try:
             for c, seg in pieces:
                 stats.feed(seg)
-                per_cycle.setdefault(c, RunStatistics(frames=False)).feed(seg)
+                if c not in per_cycle:
+                    per_cycle[c] = RunStatistics(frames=False)
+                per_cycle[c].feed(seg)
                 writer.append(seg.frame())
                 kept.add(seg)
         finally:
@@ -264,8 +267,8 @@ class _PlotRows:
         import numpy as np
 
         keep = np.round(seg.time / seg.dt).astype(np.int64) % self.every == 0
-        if keep.all():
-            return seg
+        if keep.all():  # the segment's table is not kept: it is rebuilt for the plots
+            return dataclasses.replace(seg, _frame={})
         return dataclasses.replace(seg, time=seg.time[keep], states=seg.states[keep],
                                    outputs=seg.outputs[keep], _frame={},
                                    reference=seg.initial.x0)
@@ -278,11 +281,16 @@ class _PlotRows:
 
         if len(self.parts) == 1:
             return self.parts[0], self.every
+        import pandas as pd
+
         last = self.parts[-1]
+        # Each part samples its own plan (a cycle's legs differ): the table is theirs,
+        # joined, not the last plan's over the whole run.
+        frame = pd.concat([p.frame() for p in self.parts], ignore_index=True)
         return dataclasses.replace(
             last, time=np.concatenate([p.time for p in self.parts]),
             states=np.vstack([p.states for p in self.parts]),
-            outputs=np.vstack([p.outputs for p in self.parts]), _frame={},
+            outputs=np.vstack([p.outputs for p in self.parts]), _frame={"df": frame},
             reference=last.initial.x0), self.every
 
 

@@ -131,49 +131,14 @@ def envelope_map(params: ParameterSet, plan: MotionPlan, req: Requirements,
     return res.table
 
 
-def plot_envelope(table: pd.DataFrame, req: Requirements, title: str):
-    """Map of the limiting criterion over slope x pre-tension, with the safe boundary."""
-    from matplotlib.colors import ListedColormap
-    from matplotlib.figure import Figure
-    from matplotlib.patches import Patch
-
-    label = table["failed"].where(~table["safe"], "safe")
-    cats = sorted(set(label), key=lambda c: (c != "safe", c))
-    colours = {"safe": "#4caf50", "tip_over": "#6a1b9a", "rope": "#e53935",
-               "anchor": "#fb8c00", "slide": "#1e88e5", "wheel_load": "#8d6e63"}
-    palette = [colours.get(c, colours.get(c.split("+")[0], "#777")) for c in cats]
-    code = label.map({c: i for i, c in enumerate(cats)})
-    grid = table.assign(code=code).pivot_table(index="pretension_kN", columns="slope_percent",
-                                               values="code")
-    fig = Figure(figsize=(9, 5.5), layout="constrained")
-    ax = fig.subplots()
-    ax.pcolormesh(grid.columns, grid.index, grid.to_numpy(), shading="nearest",
-                  cmap=ListedColormap(palette), vmin=-0.5, vmax=len(cats) - 0.5)
-    multi = table[table["failed"].str.contains(r"\+")]
-    ax.scatter(multi["slope_percent"], multi["pretension_kN"], marker="x", color="k", s=14,
-               label="more than one criterion")
-    lift = table[table["wheel_lift_off"]]
-    ax.scatter(lift["slope_percent"], lift["pretension_kN"], marker=".", color="w", s=10,
-               label="a wheel lifts off")
-    handles = [Patch(color=p, label=c) for c, p in zip(cats, palette, strict=True)]
-    ax.legend(handles=handles + ax.get_legend_handles_labels()[0], fontsize=8,
-              loc="upper left", bbox_to_anchor=(1.01, 1))
-    ax.set_xlabel("slope [%]")
-    ax.set_ylabel("pre-tension [kN]")
-    wheel = ("lift-off allowed" if req.allow_wheel_lift_off else
-             f"wheels >= {req.min_wheel_load_kN:g} kN")
-    ax.set_title(f"{title}: safe where n_r >= {req.rope_safety_factor:g}, n_at >= "
-                 f"{req.anchor_safety_factor:g}, moved <= {req.slide_tolerance_mm:g} mm, "
-                 f"{wheel}, no tip-over", fontsize=9)
-    return fig
-
-
 def write_envelope(out_dir: Path, table: pd.DataFrame, req: Requirements, title: str,
                    plots: bool) -> None:
     """envelope.csv and envelope.png into ``out_dir`` (the caller's temporary folder of
     ``atomic_output_dir``, which makes the whole result appear at once)."""
     table.to_csv(out_dir / "envelope.csv", index=False)
     if plots:
+        from .plots import plot_envelope
+
         plot_envelope(table, req, title).savefig(out_dir / "envelope.png", dpi=110)
 
 

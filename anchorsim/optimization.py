@@ -7,8 +7,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from anchorsim.model.judge import judge
 from anchorsim.model.simulation import DEFAULT_DT, SimulationResult, simulate
 from anchorsim.optimize import InfeasibleSiteError, Optimum, Site, optimize_site
@@ -71,7 +69,9 @@ class OptimizationResult:
 
     def plot(self):
         """Rope tension before and after."""
-        return _tension_figure(self.optimum, self.check, self.baseline)
+        from .plots import optimum_tension_figure
+
+        return optimum_tension_figure(self.optimum, self.check, self.baseline)
 
 
 def optimize_and_check(site: Site, mode: str, *, max_iter: int = 30,
@@ -131,7 +131,9 @@ def run_optimization(site: Site, mode: str, out_dir: Path, *, plots: bool = True
         setpoints_frame(opt.plan, 100.0).to_csv(tmp / "plan.csv", index=False,
                                                 float_format="%.10g")
         if plots:
-            _plots(tmp, site, opt, check, base)
+            from .plots import save_optimum_figures
+
+            save_optimum_figures(tmp, site, opt, check, base)
     echo(format_optimum(record))
     echo(f"wrote {out_dir}/: optimum.json, plan.json, plan.csv, config.toml"
          + (", plots" if plots else ""))
@@ -264,76 +266,3 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
     }
 
 
-def _plots(folder: Path, site: Site, opt: Optimum, check: SimulationResult,
-           base: SimulationResult) -> None:
-    from matplotlib.figure import Figure
-
-    fig = _tension_figure(opt, check, base)
-    fig.savefig(folder / "rope_tension_before_after.png", dpi=110)
-    fig = _requirements_figure(site, opt, check, base)
-    fig.savefig(folder / "requirements_before_after.png", dpi=110)
-    t = np.linspace(0, max(site.cycle_time, opt.plan.total_duration), 2000)
-    sb, so = opt.baseline_plan.sample(t), opt.plan.sample(t)
-    fig = Figure(figsize=(15, 6), layout="constrained")
-    axs = fig.subplots(2, 4, sharex=True)
-    for j, info in enumerate(LINKS):
-        k = 1 / info.to_si
-        axs[0, j].plot(t, sb.q[:, j] * k, label="baseline")
-        axs[0, j].plot(t, so.q[:, j] * k, label="optimum")
-        axs[1, j].plot(t, sb.qd[:, j] * k)
-        axs[1, j].plot(t, so.qd[:, j] * k)
-        axs[0, j].set_title(info.name)
-        axs[0, j].set_ylabel(f"q [{info.unit}]")
-        axs[1, j].set_ylabel(f"speed [{info.unit}/s]")
-        axs[1, j].set_xlabel("time [s]")
-        for a in axs[:, j]:
-            a.grid(alpha=0.3)
-    axs[0, 0].legend()
-    fig.savefig(folder / "link_profiles_before_after.png", dpi=110)
-
-
-def _tension_figure(opt: Optimum, check: SimulationResult, base: SimulationResult):
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(9, 4.5), layout="constrained")
-    ax = fig.subplots()
-    ax.plot(base.time, base.rope_tension / 1e3, label="baseline", lw=1.1)
-    ax.plot(check.time, check.rope_tension / 1e3, label="optimum", lw=1.4)
-    ax.axhline(opt.peak_limit_kN, color="C3", ls="--", label="allowed by the margins")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("rope tension [kN]")
-    ax.set_title("Rope tension before and after optimisation")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    return fig
-
-
-def _requirements_figure(site: Site, opt: Optimum, check: SimulationResult,
-                         base: SimulationResult):
-    """Every requirement against time, before and after, with its limit."""
-    req = site.requirements
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(9, 8), layout="constrained")
-    axs = fig.subplots(3, 1, sharex=True)
-    for res, label, lw in ((base, "baseline", 1.1), (check, "optimum", 1.4)):
-        loads = res.wheel_loads
-        axs[0].plot(res.time, res.rope_tension / 1e3, label=label, lw=lw)
-        axs[1].plot(res.time, (res.initial.slide + res.displacement("body_x")) * 1e3,
-                    label=label, lw=lw)
-        axs[2].plot(res.time, loads.min(axis=1) / 1e3, label=label, lw=lw)
-    axs[0].axhline(opt.peak_limit_kN, color="C3", ls="--", label="allowed by the margins")
-    axs[0].set_ylabel("rope tension [kN]")
-    axs[1].axhline(req.slide_tolerance_mm, color="C3", ls="--", label="tolerance (at the end)")
-    axs[1].axhline(-req.slide_tolerance_mm, color="C3", ls="--")
-    axs[1].set_ylabel("movement along the slope [mm]\n(incl. settling when parked)")
-    if not req.allow_wheel_lift_off:
-        axs[2].axhline(req.min_wheel_load_kN, color="C3", ls="--", label="required minimum")
-    axs[2].set_ylabel("smallest wheel load [kN]")
-    axs[2].set_xlabel("time [s]  (dotted: the cycle time; after it the crane is at rest)")
-    axs[0].set_title("Requirements before and after optimisation")
-    for a in axs:
-        a.axvline(site.cycle_time, color="0.5", lw=0.8, ls=":")
-        a.grid(alpha=0.3)
-        a.legend(loc="best", fontsize=8)
-    return fig

@@ -174,7 +174,7 @@ class SweepResult:
 
     def plot(self):
         """Curves of max/mean/range (one axis) or heat maps (two axes)."""
-        from .sweep_plots import plot_sweep
+        from .plots import plot_sweep
 
         return plot_sweep(self)
 

@@ -57,16 +57,24 @@ class Requirements:
     def __post_init__(self) -> None:
         for name in ("rope_safety_factor", "anchor_safety_factor"):
             v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+            if not (_number(v) and v > 0):
                 raise ValueError(f"requirement '{name}' must be a number > 0, got {v!r}")
         for name in ("slide_tolerance_mm", "min_wheel_load_kN"):
             v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+            if not (_number(v) and v >= 0):
                 raise ValueError(f"requirement '{name}' must be a number >= 0, got {v!r}")
+        if not isinstance(self.allow_wheel_lift_off, bool):
+            raise ValueError("requirement 'allow_wheel_lift_off' must be true or false, got "
+                             f"{self.allow_wheel_lift_off!r}")
 
     def as_dict(self) -> dict[str, Any]:
         """Plain values with their units in the names, for result files."""
         return asdict(self)
+
+
+def _number(v: Any) -> bool:
+    """A finite real number, not a bool (True is an int in Python)."""
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
 
 
 @dataclass(frozen=True)

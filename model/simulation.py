@@ -274,7 +274,8 @@ class _Run:
 def step_bytes(model: HarvesterModel, integ: Integrator) -> int:
     nx, ny, nu = integ.nx, integ.ny, 12
     table = 1 + ny + len(COORDINATES) + 1 + len(LINKS)
-    return 8 * (nx + ny + nu * (2 + len(integ.nodes)) + table)
+    # x 1.5: the temporaries of a block and of the table's columns while it is built
+    return 12 * (nx + ny + nu * (2 + len(integ.nodes)) + table)
 
 
 def memory_budget_bytes() -> int:
@@ -299,12 +300,19 @@ def memory_budget_bytes() -> int:
 
 def steps_of(plan: MotionPlan, dt: float, duration: float | None) -> int:
     """Steps of a run of ``duration`` (None: the plan's) at ``dt``, both checked."""
-    if not (math.isfinite(dt) and dt > 0):
-        raise ParameterError(f"time step must be a positive number of seconds, got {dt}")
+    if not (_real(dt) and dt > 0):
+        raise ParameterError(f"time step must be a positive number of seconds, got {dt!r}")
     duration = plan.total_duration if duration is None else duration
-    if not (math.isfinite(duration) and duration > 0):
-        raise ParameterError(f"duration must be a positive number of seconds, got {duration}")
+    if not (_real(duration) and duration > 0):
+        raise ParameterError(
+            f"duration must be a positive number of seconds, got {duration!r}")
     return max(1, round(duration / dt))
+
+
+def _real(v: object) -> bool:
+    """A finite real number, not a bool or text (the Python API's inputs)."""
+    return (isinstance(v, int | float | np.floating | np.integer) and not isinstance(v, bool)
+            and math.isfinite(v))
 
 
 def _prepare(params: ParameterSet | str | None, plan: MotionPlan | str | None, dt: float,
@@ -400,7 +408,7 @@ def _leg(run: _Run, plan: MotionPlan, x: np.ndarray, start: int, n_steps: int,
     plan's time 0), in segments of whole blocks (the pieces take exactly the steps of one
     long run). Each segment holds its new rows only; the run's first also t = 0."""
     B = run.integ.steps
-    per = max(B, segment_steps // B * B)
+    per = max(B, -(-segment_steps // B) * B)  # rounded up: simulate() takes one segment
     inputs = plan_inputs(plan)
     stop = tip_over_detector(run.model.output_names)
     t_plan = start * run.dt
@@ -425,8 +433,8 @@ def _leg(run: _Run, plan: MotionPlan, x: np.ndarray, start: int, n_steps: int,
             states, outputs = X, np.vstack([y0, Y])
         else:  # the first row is the previous segment's last
             states, outputs, time = X[1:], Y, time[1:]
-        tipped = (tip_over(time, outputs, run.model.output_names) if X.shape[0] <= n
-                  else None)
+        # Stopped early, or tipped on the segment's very last step: the last row says.
+        tipped = tip_over(time, outputs, run.model.output_names)
         yield SimulationResult(
             time=time, states=states, outputs=outputs, output_names=run.model.output_names,
             initial=run.init, params=run.params, plan=plan, dt=run.dt, modal=run.modal,
@@ -463,6 +471,12 @@ def simulate_cycles(
     the plan's own rest after its moves). In segments as ``simulate_segments``; stops
     where the machine tips over.
     """
+    legs, lengths, run = _cycle_legs(params, plan, cycles, pause_s, back, dt, compile)
+    return _cycles(run, legs, lengths, cycles, segment_steps, progress)
+
+
+def _cycle_legs(params, plan, cycles, pause_s, back, dt, compile):
+    """Validate a many-cycle run (before any work) and lay out its legs."""
     if isinstance(cycles, bool) or not isinstance(cycles, int) or cycles < 1:
         raise ParameterError(f"cycles must be a whole number >= 1, got {cycles!r}")
     run = _prepare(params, plan, dt, None, compile)
@@ -475,10 +489,15 @@ def simulate_cycles(
             raise PlanError(f"return plan '{back.name}': link '{name}' must go from the "
                             "plan's end pose back to its start pose")
     pause = there.total_duration - there.moves_end_time if pause_s is None else pause_s
-    if not (math.isfinite(pause) and pause >= 0):
+    if not (_real(pause) and pause >= 0):
         raise ParameterError(f"pause must be a number of seconds >= 0, got {pause_s!r}")
     legs = [("there", there), ("back", back)]
     lengths = [max(1, round((p.moves_end_time + pause) / run.dt)) for _, p in legs]
+    return legs, lengths, run
+
+
+def _cycles(run: _Run, legs: list, lengths: list[int], cycles: int, segment_steps: int,
+            progress: Callable[[int, int], None] | None) -> Iterator[CycleSegment]:
     total = cycles * sum(lengths)
     report = (lambda d: progress(d, total)) if progress else (lambda d: None)
     x, start = run.init.x0, 0

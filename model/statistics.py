@@ -7,6 +7,7 @@ segment by segment, so both report the same numbers (tested).
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -70,8 +71,7 @@ class RunStatistics:
         self._fmax: Any = None
         self._fsum: Any = None
         self.tension = Extrema()
-        self.last: SimulationResult | None = None
-        self.first: SimulationResult | None = None
+        self.last: SimulationResult | None = None  # the last row of the last segment
         self.tipped: TipOver | None = None
 
     def feed(self, seg: SimulationResult) -> None:
@@ -79,7 +79,6 @@ class RunStatistics:
         mn, mx, sm = y.min(axis=0), y.max(axis=0), y.sum(axis=0)
         if self._min is None:
             self._min, self._max, self._sum = mn, mx, sm
-            self.first = seg
         else:
             self._min = np.minimum(self._min, mn)
             self._max = np.maximum(self._max, mx)
@@ -95,7 +94,12 @@ class RunStatistics:
                 self._fsum = self._fsum + fsm
         self.tension.feed(seg.rope_tension * 1e-3)
         self.rows += y.shape[0]
-        self.last = seg
+        # Only the last row is kept (the run's end: its slide, time and inputs), so that
+        # memory does not grow with the segments fed.
+        self.last = replace(seg, time=seg.time[-1:], states=seg.states[-1:],
+                            outputs=seg.outputs[-1:], _frame={},
+                            reference=seg.states[0] if seg.reference is None
+                            else seg.reference)
         self.tipped = seg.tipped
 
     def _out(self, which: np.ndarray, name: str) -> float:

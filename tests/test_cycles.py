@@ -56,3 +56,32 @@ def test_cycle_options_without_cycles_are_refused(tmp_path):
     assert main(["simulate", "--pause-s", "1", "--out", str(tmp_path / "o")]) == EXIT_INPUT
     assert main(["simulate", "--cycles", "2", "--duration", "3",
                  "--out", str(tmp_path / "o")]) == EXIT_INPUT
+
+
+def test_the_returned_run_samples_each_legs_plan_and_bad_pauses_are_input_errors(tmp_path,
+                                                                                  monkeypatch):
+    """Found by review: the joined result sampled the last leg's plan over the whole run;
+    a nan pause through the API was an internal error."""
+    import math
+
+    import pandas as pd
+
+    from anchorsim import api
+    from anchorsim.model.parameters import ParameterError, load_parameters
+
+    monkeypatch.setattr(api, "SEGMENT_STEPS", 2_000)
+    params = load_parameters("paper-fit")
+    res = api.run_simulation(params, "paper", dt=1e-4, duration=None, out_dir=tmp_path / "c",
+                             plots=False, cycles=api.Cycles(1, 0.2), echo=lambda s: None)
+    ts = pd.read_parquet(tmp_path / "c" / "timeseries.parquet").set_index("time_s")
+    f = res.frame().set_index("time_s")
+    both = f.index.intersection(ts.index)
+    assert len(both) > 1000
+    np.testing.assert_allclose(f.loc[both, "column_q_deg"], ts.loc[both, "column_q_deg"],
+                               atol=1e-9)
+    for pause in (math.nan, math.inf, -1.0):
+        with pytest.raises(ParameterError, match="pause"):
+            api.run_simulation(params, "paper", dt=1e-4, duration=None,
+                               out_dir=tmp_path / "d", plots=False,
+                               cycles=api.Cycles(1, pause), echo=lambda s: None)
+    assert not (tmp_path / "d").exists()

@@ -288,3 +288,36 @@ def test_fuzz_extreme_machines_simulate_or_say_why(tmp_path_factory, capsys, val
         assert err.startswith("numerical failure"), err
     if rc in (1, 2):
         assert not (d / "out").exists()
+
+
+@pytest.mark.parametrize("kwargs", [{"dt": "0.1"}, {"dt": True}, {"duration": "8"},
+                                    {"duration": math.nan}, {"dt": -1e-4}])
+def test_the_python_api_refuses_what_the_command_line_refuses(kwargs):
+    from anchorsim.model.parameters import ParameterError
+    from anchorsim.model.simulation import simulate
+
+    with pytest.raises(ParameterError, match="must be a positive number of seconds"):
+        simulate("paper-fit", "idle", **kwargs)
+
+
+@pytest.mark.parametrize("field,value", [("rope_safety_factor", True),
+                                         ("slide_tolerance_mm", "10"),
+                                         ("min_wheel_load_kN", math.inf),
+                                         ("allow_wheel_lift_off", "yes")])
+def test_requirements_refuse_bools_text_and_non_finite_numbers(field, value):
+    from anchorsim.model.judge import Requirements
+
+    with pytest.raises(ValueError, match=field):
+        Requirements(**{field: value})
+
+
+def test_an_unwritable_out_is_refused_even_for_root(tmp_path, capsys, monkeypatch):
+    """As root the permission test above is skipped: here os.access says no."""
+    real = os.access
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    monkeypatch.setattr(os, "access", lambda p, mode: False if str(p) == str(locked)
+                        else real(p, mode))
+    out = locked / "run"
+    err = _refused(capsys, ["simulate", "--out", str(out)], out, within_s=2.0)
+    assert "cannot write" in err

@@ -33,7 +33,7 @@ def test_library_plots_leave_matplotlib_global_state_alone():
         "import matplotlib, copy\n"
         "matplotlib.use('svg')\n"
         "before = copy.deepcopy(dict(matplotlib.rcParams))\n"
-        "import anchorsim, anchorsim.envelope, anchorsim.optimization, anchorsim.sweep_plots\n"
+        "import anchorsim, anchorsim.envelope, anchorsim.optimization, anchorsim.plots\n"
         "import anchorsim.model.plotting, anchorsim.trajectories.plotting as tp\n"
         "from anchorsim.trajectories import load_plan\n"
         "fig = tp.plot_plan(load_plan('paper'), rate_hz=50)\n"

@@ -62,13 +62,6 @@ def test_a_run_in_segments_is_the_whole_run():
                                                        rel=1e-9)
 
 
-def test_the_memory_estimate_covers_what_a_run_holds():
-    res = simulate("paper-fit", "paper", duration=0.5)
-    model, integ = compiled_integrator()
-    held = res.states.nbytes + res.outputs.nbytes + res.frame().memory_usage(deep=True).sum()
-    assert step_bytes(model, integ) * (res.time.size - 1) > held
-
-
 def test_a_run_that_would_not_fit_is_refused_with_the_figure(monkeypatch):
     monkeypatch.setenv("ANCHORSIM_MEMORY_GB", "0.01")
     with pytest.raises(ParameterError, match=r"takes about .* GiB in memory, over the 0\.01 GiB"):
@@ -111,3 +104,45 @@ def test_a_result_the_disk_cannot_hold_is_refused_before_the_work(tmp_path, caps
     # a year of operation: ~25 TB of time series
     assert main(["simulate", "--duration", "3.2e7", "--out", str(out)]) == EXIT_INPUT
     assert "GiB on disk" in capsys.readouterr().err and not out.exists()
+
+
+def test_a_duration_off_the_block_grid_is_simulated_to_its_end():
+    """Found by review: simulate() took whole blocks only (0.123 s ended at 0.1 s)."""
+    res = simulate("paper-fit", "idle", duration=0.123)
+    assert res.time.size == 1231 and res.time[-1] == pytest.approx(0.123)
+
+
+def test_a_tip_over_on_the_last_step_of_a_run_or_segment_is_reported():
+    """Found by review: a run stopping exactly on the tipping step reported no tip."""
+    full = simulate("paper-fit", "paper")
+    assert full.tipped is not None
+    t_tip = full.tipped.time_s
+    exact = simulate("paper-fit", "paper", duration=t_tip)
+    assert exact.tipped is not None and exact.tipped.time_s == pytest.approx(t_tip)
+    n_tip = round(t_tip / exact.dt)
+    segs = list(simulate_segments("paper-fit", "paper", segment_steps=n_tip))
+    assert segs[-1].tipped is not None and segs[-1].time[-1] == pytest.approx(t_tip)
+
+
+def test_the_statistics_keep_one_row_however_many_segments_they_are_fed():
+    stats = RunStatistics()
+    for seg in simulate_segments("paper-fit", "idle", duration=0.5, segment_steps=500):
+        stats.feed(seg)
+    assert stats.last.states.shape[0] == 1 and stats.last._frame == {}
+    whole = simulate("paper-fit", "idle", duration=0.5)
+    assert stats.key_figures()["harvester_slide_mm"] == pytest.approx(
+        whole.key_figures()["harvester_slide_mm"], rel=1e-9, abs=1e-12)
+
+
+def test_the_memory_estimate_covers_the_peak_of_a_run():
+    import tracemalloc
+
+    simulate("paper-fit", "paper", duration=0.05)  # compiled and warm
+    tracemalloc.start()
+    base = tracemalloc.get_traced_memory()[0]
+    res = simulate("paper-fit", "paper", duration=1.0)
+    res.frame()
+    peak = tracemalloc.get_traced_memory()[1] - base
+    tracemalloc.stop()
+    model, integ = compiled_integrator()
+    assert step_bytes(model, integ) * (res.time.size - 1) > peak
