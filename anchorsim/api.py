@@ -240,7 +240,7 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
     echo(format_summary(report))
     echo(f"wrote {out_dir}/: timeseries.parquet ({writer.rows} rows), timeseries.csv "
          f"(every {every} steps), summary.json" + (f", {len(names)} plots" if names else "")
-         + (f" (plotted every {plot_every} steps)" if plot_every > 1 else ""))
+         + (f" (plotted every {plot_every} steps)" if names and plot_every > 1 else ""))
     if fail_unsafe and not report["verdict"]["safe"]:
         raise UnsafeResultError("; ".join(report["verdict"]["reasons"]))
     return res
