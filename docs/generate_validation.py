@@ -35,8 +35,9 @@ def static_need_kN(name: str) -> float:
     return m * G * (math.sin(a) - mu * math.cos(a)) / (math.sqrt(1 - sb**2) + mu * sb) / 1e3
 
 
-def fig4_section(img: Path) -> list[str]:
-    """Fig. 4: rope tension against slope for both sets, the knee, the boom moment."""
+def fig4_section(img: Path) -> tuple[list[str], dict]:
+    """Fig. 4: rope tension against slope for both sets, the knee, the boom moment; the
+    lines and the sweep tables."""
     import matplotlib.pyplot as plt
 
     from anchorsim.model.reference import FIG4
@@ -146,7 +147,7 @@ def fig4_section(img: Path) -> list[str]:
         "it compares.",
         "",
     ]
-    return out
+    return out, tables
 
 
 SENSITIVITY = (  # (parameter, values): the reconstructed values the side stability rests on
@@ -250,7 +251,7 @@ def stability_section(runs: dict, img: Path) -> list[str]:
 CYCLES = 10
 
 
-def cycles_section(img: Path) -> list[str]:
+def cycles_section(img: Path) -> tuple[list[str], list[dict]]:
     """Does the slide shake down or ratchet on over many cycles (locked winch)?"""
     import matplotlib.pyplot as plt
 
@@ -334,7 +335,62 @@ def cycles_section(img: Path) -> list[str]:
         "slide earlier is not answered yet (the winch modes are the next part of this work).",
         "",
     ]
-    return out
+    return out, rows
+
+
+def field_section(sweep, cycles: list[dict]) -> list[str]:
+    """Field magnitudes for context (other machines: compared, not fitted)."""
+    p = load_parameters("paper-fit")
+    t_r = p["rope_breaking_force_kN"]
+    t = sweep.set_index("slope_percent")
+    band = t.loc[55:80]
+    m75 = t.loc[75.0]
+    share = t["rope_tension_max_kN"].max() / t_r
+    scale = p["harvester_mass_kg"] / 38_000
+    over_half = t.index[t["rope_tension_max_kN"] > t_r / 2]
+    half_at = (f"from {over_half.min():g} % slope our peak passes half the rope's breaking "
+               "force, the working limit Holzleitner et al. report" if len(over_half) else
+               "our peak stays below half the rope's breaking force, the working limit "
+               "Holzleitner et al. report, up to 100 %")
+    below = m75["rope_tension_max_kN"] < 130 * scale
+    return [
+        "## 8. Field magnitudes, for context",
+        "",
+        "Measured on other machines (not fitted, not comparable one to one):",
+        "",
+        "| source | machine | reported | ours (`paper-fit`, 20 t wheeled harvester, "
+        "locked winch) |",
+        "|---|---|---|---|",
+        f"| Holzfeind et al. 2019 | forwarders, constant-pull traction winch | mean 18.1-56.8 "
+        f"kN by work element; a 174.5 kN peak that broke the rope; 50 kN swings within "
+        f"hundredths of a second | mean {band['rope_tension_mean_kN'].min():.1f}-"
+        f"{band['rope_tension_mean_kN'].max():.1f} kN at 55-80 % slope (section 5); the "
+        f"largest swing between adjacent extrema {t['rope_tension_range_kN'].max():.1f} kN "
+        "over seconds, no snatch |",
+        f"| Holzleitner et al. 2018 | winch-assisted machines | working loads below 50 % of "
+        f"the rope's breaking strength | peak / breaking force {share:.0%} at 100 % slope "
+        f"(T_r = {t_r:g} kN); at 30 deg {cycles[0]['rope_tension_max_kN'] / t_r:.0%} in "
+        f"the first cycle, {cycles[-1]['rope_tension_max_kN'] / t_r:.0%} after "
+        f"{len(cycles)} (section 7) |",
+        f"| Mologni et al. 2021 | 38 t tracked harvester, up to 77 % | mean 70-77 kN, max "
+        f"130-137 kN (x {scale:.2f} for our mass: {70 * scale:.0f}-{77 * scale:.0f} and "
+        f"{130 * scale:.0f}-{137 * scale:.0f} kN) | at 75 %: mean "
+        f"{m75['rope_tension_mean_kN']:.1f}, max {m75['rope_tension_max_kN']:.1f} kN |",
+        "",
+        "Our means fall in the forwarders' band on the same slopes and, scaled by mass, "
+        f"{'above' if m75['rope_tension_mean_kN'] > 77 * scale else 'within'} the tracked "
+        "harvester's mean: plausibly because a wheeled machine on braked wheels leans more "
+        "on its rope than one on tracks, whose grip is larger (our friction is fitted to "
+        "the paper's 55 % knee). Our maxima stay "
+        f"{'below' if below else 'near'} the field's, whose short, large peaks come from "
+        "what the model does not have: impact loads (a log dropped or snagged, a wheel "
+        "climbing a stump, the winch catching a slack rope); our swings come from the "
+        f"crane's planned motion alone. {half_at[0].upper() + half_at[1:]}, and the locked "
+        "winch's ratcheting (section 7) raises the tension further over a stand's cycles. "
+        "A constant-pull winch, which the field machines use, holds its set-point instead; "
+        "its model is the next part of this work.",
+        "",
+    ]
 
 
 def main() -> None:
@@ -477,9 +533,12 @@ def main() -> None:
         "do not (tested in `tests/test_model_physics.py`).",
         "",
     ]
-    lines += fig4_section(img)
+    fig4_lines, fig4_tables = fig4_section(img)
+    lines += fig4_lines
     lines += stability_section(runs, img)
-    lines += cycles_section(img)
+    cycle_lines, cycle_rows = cycles_section(img)
+    lines += cycle_lines
+    lines += field_section(fig4_tables["paper-fit"], cycle_rows)
     (DOCS / "validation.md").write_text("\n".join(lines))
     print(f"wrote {DOCS / 'validation.md'}")
 
