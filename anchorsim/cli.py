@@ -279,6 +279,9 @@ def simulate(config: str | None, plan_name: str, slope: float | None,
 
     run = _run_config(config)
     params = _parameters(run.params, slope, pretension)
+    if cycles is None and duration is None and run.cycles is not None:
+        cycles = run.cycles  # the config's [task] cycles
+        pause_s = run.pause_s if pause_s is None else pause_s
     if cycles is None and (pause_s is not None or return_plan is not None):
         raise click.UsageError("--pause-s and --return-plan go with --cycles N")
     repeat = None if cycles is None else Cycles(
@@ -448,6 +451,7 @@ def optimize(site_file: Path | None, config: str | None, pretension_only: bool,
     import dataclasses
 
     site = dataclasses.replace(site, requirements=requirements)  # options override the file
+
     run_optimization(site, mode, out_dir, plots=not no_plots, max_iter=max_iter,
                      echo=click.echo)
 

@@ -34,12 +34,16 @@ class RunConfig:
         (the plan's own duration).
     requirements : Requirements
         The file's ``[requirements]``, else the defaults.
+    cycles, pause_s : int or None, float or None
+        The task's ``cycles`` and ``pause_s`` (``simulate --cycles``), if it gives them.
     """
 
     params: ParameterSet
     plan: MotionPlan | str = DEFAULT_PLAN
     duration_s: float | None = None
     requirements: Requirements = field(default_factory=Requirements)
+    cycles: int | None = None
+    pause_s: float | None = None
 
 
 def load_run_config(config: str | Path | None) -> RunConfig:
@@ -52,7 +56,7 @@ def load_run_config(config: str | Path | None) -> RunConfig:
     has_task = bool(read_toml(path).get("task"))
     return RunConfig(site.params, site.baseline if has_task else DEFAULT_PLAN,
                      site.cycle_time + site.settle_time if has_task else None,
-                     site.requirements)
+                     site.requirements, site.cycles, site.pause_s)
 
 
 __all__ = ["RunConfig", "load_run_config"]

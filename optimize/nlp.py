@@ -22,6 +22,7 @@ import casadi as ca
 import numpy as np
 
 from anchorsim.model import anchor_tree
+from anchorsim.model.parameters import ParameterError
 from anchorsim.model.simulation import parked_inputs
 from anchorsim.model.statics import static_need, static_wheel_loads
 from anchorsim.trajectories import LINK_BY_NAME, LINK_NAMES, LinkMotion, MotionPlan
@@ -240,6 +241,11 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
     ``progress(n, measures)`` is called after each new simulation. Raises
     ``InfeasibleSiteError`` when statics alone rule the requirements out.
     """
+    if site.cycles is not None:
+        raise ParameterError(
+            f"{site.name} [task] cycles = {site.cycles}: the optimiser judges one operation; "
+            "optimising over many cycles is not built yet (optimise one, then check it with "
+            "`anchorsim simulate --config OUT/config.toml --cycles N`)")
     req = site.requirements
     t_start = time.perf_counter()
     ev = site_evaluator(site)

@@ -136,6 +136,9 @@ class Site:
     rules : tuple[Rule, ...]
     anchor_capacity_source : str
     name : str
+    cycles, pause_s : int or None, float or None
+        ``[task] cycles`` and ``pause_s``: ``simulate --config`` runs that many cycles
+        there and back; the optimiser does not optimise over cycles yet and refuses them.
     """
 
     params: ParameterSet
@@ -149,6 +152,8 @@ class Site:
     rules: tuple[Rule, ...] = field(default_factory=tuple)
     anchor_capacity_source: str = "parameter set"
     name: str = "baseline"
+    cycles: int | None = None  # [task] cycles: the plan there and back this many times
+    pause_s: float | None = None  # [task] pause_s: at rest after each leg of a cycle
 
 
 
@@ -272,7 +277,14 @@ def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None =
                              f"({params['rope_breaking_force_kN']:g} kN)")
 
     task = data.get("task", {})
-    _only(task, ("plan", "cycle_time_s", "settle_time_s", "rule"), f"{source} [task]")
+    _only(task, ("plan", "cycle_time_s", "settle_time_s", "rule", "cycles", "pause_s"),
+          f"{source} [task]")
+    cycles = task.get("cycles")
+    if cycles is not None and (isinstance(cycles, bool) or not isinstance(cycles, int)
+                               or cycles < 1):
+        raise ParameterError(f"{source} [task] cycles: a whole number >= 1, got {cycles!r}")
+    pause = (None if "pause_s" not in task else
+             _num(task["pause_s"], f"{source} [task] pause_s", 0.0, False))
     baseline = task_plan(data, base_dir)
     cycle = _num(task.get("cycle_time_s", baseline.total_duration), f"{source} [task] cycle_time_s")
     settle = _num(task.get("settle_time_s", 2.0), f"{source} [task] settle_time_s", 0.0, False)
@@ -317,4 +329,5 @@ def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None =
         requirements=req, time_step=time_step,
         rules=tuple(rules), anchor_capacity_source=capacity_source,
         name=Path(source).stem if source.endswith(".toml") else source,
+        cycles=cycles, pause_s=pause,
     )

@@ -85,3 +85,18 @@ def test_the_returned_run_samples_each_legs_plan_and_bad_pauses_are_input_errors
                                out_dir=tmp_path / "d", plots=False,
                                cycles=api.Cycles(1, pause), echo=lambda s: None)
     assert not (tmp_path / "d").exists()
+
+
+def test_a_sites_task_cycles_run_in_simulate_and_are_refused_by_the_optimiser(tmp_path,
+                                                                               capsys):
+    f = tmp_path / "site.toml"
+    f.write_text('base = "paper-fit"\n[task]\nplan = "idle"\ncycles = 2\npause_s = 0.3\n')
+    out = tmp_path / "run"
+    assert main(["simulate", "--config", str(f), "--no-plots", "--out", str(out)]) == EXIT_OK
+    s = json.loads((out / "summary.json").read_text())
+    assert len(s["cycles"]) == 2 and s["cycle_plan"]["pause_s"] == 0.3
+    capsys.readouterr()
+    assert main(["optimize", "--config", str(f), "--out", str(tmp_path / "o")]) == EXIT_INPUT
+    assert "not built yet" in capsys.readouterr().err
+    f.write_text('base = "paper-fit"\n[task]\ncycles = 0\n')
+    assert main(["simulate", "--config", str(f), "--out", str(out)]) == EXIT_INPUT

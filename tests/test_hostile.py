@@ -173,7 +173,7 @@ TABLES = {"site": ["slope_percent", "wheel_friction"], "rope": ["pretension_kN",
           "column_max_speed_deg_s"], "anchor": ["species", "anchor_capacity_kN"],
           "requirements": ["rope_safety_factor", "slide_tolerance_mm",
                            "allow_wheel_lift_off"],
-          "task": ["plan", "cycle_time_s", "settle_time_s"],
+          "task": ["plan", "cycle_time_s", "settle_time_s", "cycles", "pause_s"],
           "optimize": ["pretension_min_kN", "time_step_s"], "winch": ["pull_kN"],
           "nonsense": ["x"]}
 
