@@ -176,7 +176,7 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
     from .output import TimeseriesWriter, check_free_space
 
     req = requirements or Requirements()
-    check_output_dir(out_dir)  # before the work, not after it
+    check_output_dir(out_dir, "simulate")  # before the work, not after it
     plan = plan if isinstance(plan, MotionPlan) else load_plan(plan)
     if cycles is not None and duration is not None:
         raise ParameterError("give a duration or a number of cycles, not both")
@@ -203,7 +203,7 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
     stats = RunStatistics()
     per_cycle: dict[int, RunStatistics] = {}
     with progress_bar("simulating", "step", unit_scale=True, leave=False) as progress, \
-            atomic_output_dir(out_dir) as tmp:
+            atomic_output_dir(out_dir, "simulate") as tmp:
         writer = TimeseriesWriter(tmp, every)
         try:
             for c, seg in pieces:

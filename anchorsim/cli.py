@@ -73,8 +73,8 @@ class _Finite(click.ParamType):
 
     name = "number"
 
-    def __init__(self, low: float | None = None) -> None:
-        self.low = low
+    def __init__(self, low: float | None = None, inclusive: bool = False) -> None:
+        self.low, self.inclusive = low, inclusive
 
     def convert(self, value, param, ctx):
         try:
@@ -83,19 +83,20 @@ class _Finite(click.ParamType):
             self.fail(f"{value!r} is not a number", param, ctx)
         if not math.isfinite(x):
             self.fail(f"{value!r} is not a finite number", param, ctx)
-        if self.low is not None and not x > self.low:
-            self.fail(f"{value!r} must be > {self.low:g}", param, ctx)
+        if self.low is not None and not (x > self.low or (self.inclusive and x == self.low)):
+            self.fail(f"{value!r} must be {'>=' if self.inclusive else '>'} {self.low:g}",
+                      param, ctx)
         return x
 
 
-FINITE, POSITIVE = _Finite(), _Finite(0.0)
+FINITE, POSITIVE, NON_NEGATIVE = _Finite(), _Finite(0.0), _Finite(0.0, inclusive=True)
 
 
 SLOPE_OPTION = click.option("--slope-percent", "slope", type=FINITE, default=None, metavar="X",
                             help="Override the ground slope [%] (100 % = 45 deg).")
 PRETENSION_OPTION = click.option("--pretension-kN", "pretension", type=FINITE, default=None,
                                  metavar="X", help="Override the rope pre-tension S_r0 [kN].")
-DT_OPTION = click.option("--dt", type=FINITE, default=DEFAULT_DT, show_default=True,
+DT_OPTION = click.option("--dt", type=POSITIVE, default=DEFAULT_DT, show_default=True,
                          metavar="SECONDS", help="Fixed RK4 time step [s].")
 DURATION_OPTION = click.option(
     "--duration", type=FINITE, default=None, metavar="SECONDS",
@@ -216,16 +217,17 @@ def plan(plan_name: str, rate_hz: float, out_dir: Path, no_plots: bool,
         setpoints_frame,
     )
 
-    from .output import atomic_output_dir
+    from .output import atomic_output_dir, check_output_dir
     from .report import format_phase_table
 
+    check_output_dir(out_dir, "plan")  # before the work, not after it
     motion = load_plan(plan_name)
     params = _run_config(config).params  # the crane the plan is for
     check_within(motion, crane_limits(params.values), f"plan '{plan_name}' on '{params.name}'")
 
     click.echo(format_phase_table(motion))
     frame = setpoints_frame(motion, rate_hz)
-    with atomic_output_dir(out_dir) as tmp:
+    with atomic_output_dir(out_dir, "plan") as tmp:
         (tmp / "plan.json").write_text(dumps_plan(motion), encoding="utf-8")
         frame.to_csv(tmp / "plan.csv", index=False, float_format="%.10g")
         if not no_plots:
@@ -256,7 +258,7 @@ def plan(plan_name: str, rate_hz: float, out_dir: Path, no_plots: bool,
 @click.option("--cycles", type=click.IntRange(min=1), default=None, metavar="N",
               help="Repeat the plan there and back N times, the state carried over (the "
               "verdict covers every cycle; summary.json lists each, fig_cycles.png).")
-@click.option("--pause-s", type=_Finite(-1e-300), default=None, metavar="SECONDS",
+@click.option("--pause-s", type=NON_NEGATIVE, default=None, metavar="SECONDS",
               help="Rest after each leg of a cycle [s] (default: the plan's own rest after "
               "its moves).")
 @click.option("--return-plan", default=None, metavar="FILE.json",
@@ -364,7 +366,8 @@ def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
                         plots=not no_plots, requirements=requirements)
     bad = (~res.table["computed"].astype(bool)).sum()
     click.echo(format_sweep(res.table, res.knees))
-    click.echo(f"wrote {out_dir}/sweep.csv ({len(res.table)} points, {bad} failed)")
+    n = len(res.table)
+    click.echo(f"wrote {out_dir}/sweep.csv ({n} point{'s' if n != 1 else ''}, {bad} failed)")
 
 
 @cli.command()
@@ -390,9 +393,9 @@ def envelope(config: str | None, plan_name: str, slopes: str,
              requirements) -> None:
     """The safe operating envelope of a setup.
 
-    First the largest slope at which the setup (its own pre-tension) holds both margins
-    and does not slide, by bisection on the model; then a slope x pre-tension map of the
-    safe region, marking whether the rope margin, the anchor margin or sliding limits.
+    First the slopes at which the setup (its own pre-tension) meets every requirement: a
+    scan every 5 % with each change of verdict refined to 0.5 % (the safe set need not be
+    one interval); then a slope x pre-tension map marking what limits where.
     """
 
 

@@ -188,7 +188,7 @@ def run_envelope(params: ParameterSet, plan: MotionPlan, req: Requirements,
 
     from .output import atomic_output_dir, check_output_dir, progress_bar, provenance, write_json
 
-    check_output_dir(out_dir)
+    check_output_dir(out_dir, "envelope")
     with tqdm(desc="safe slopes", unit="run", disable=None) as bar:
         lim = max_safe_slope(params, plan, req, dt=dt, duration=duration,
                              progress=lambda n: bar.update(1))
@@ -214,7 +214,7 @@ def run_envelope(params: ParameterSet, plan: MotionPlan, req: Requirements,
         if not b["one_interval"].all():
             record["note"] = ("the safe set is not one interval of slopes at every "
                               "pre-tension of the map (see map_boundary)")
-    with atomic_output_dir(out_dir) as tmp:
+    with atomic_output_dir(out_dir, "envelope") as tmp:
         if table is not None:
             write_envelope(tmp, table, req, params.name, plots=plots)
         write_json(tmp / "envelope.json", {

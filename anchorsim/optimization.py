@@ -98,7 +98,7 @@ def run_optimization(site: Site, mode: str, out_dir: Path, *, plots: bool = True
     from .errors import UnsafeResultError
     from .output import check_output_dir
 
-    check_output_dir(out_dir)
+    check_output_dir(out_dir, "optimize")
     with tqdm(desc="optimising", unit="sim", disable=None) as bar:
 
         def progress(n: int, m: dict[str, float]) -> None:
@@ -112,11 +112,11 @@ def run_optimization(site: Site, mode: str, out_dir: Path, *, plots: bool = True
                       "required_rope_safety_factor": req.rope_safety_factor,
                       "required_anchor_safety_factor": req.anchor_safety_factor,
                       "provenance": provenance(site_inputs(site))}
-            with atomic_output_dir(out_dir) as tmp:
+            with atomic_output_dir(out_dir, "optimize") as tmp:
                 write_json(tmp / "optimum.json", record)
             raise UnsafeResultError(f"infeasible site: {exc}") from None
     opt, check, base, record = res.optimum, res.check, res.baseline, res.record
-    with atomic_output_dir(out_dir) as tmp:
+    with atomic_output_dir(out_dir, "optimize") as tmp:
         write_json(tmp / "optimum.json", record)
         (tmp / "plan.json").write_text(dumps_plan(opt.plan))
         # The site's machine at the optimal pre-tension, in the config language:

@@ -39,9 +39,26 @@ def _sweep_stale_temporaries(out: Path) -> None:
                 shutil.rmtree(d, ignore_errors=True)
 
 
-def check_output_dir(out: str | Path) -> None:
-    """Refuse an --out this tool must not replace: a file, or a folder holding anything
-    but one of its results. Commands call it before they compute."""
+# Which command made a result folder: the marker says (line "command: ..."), or for an
+# older folder its main file.
+_KIND_FILES = (("optimize", "optimum.json"), ("simulate", "summary.json"),
+               ("envelope", "envelope.json"), ("sweep", "sweep.json"), ("plan", "plan.json"))
+
+
+def result_kind(out: Path) -> str | None:
+    """The command whose result ``out`` holds, if it can tell."""
+    marker = out / MARKER
+    with contextlib.suppress(OSError, UnicodeDecodeError):
+        for line in marker.read_text(encoding="utf-8").splitlines():
+            if line.startswith("command: "):
+                return line.removeprefix("command: ").strip()
+    return next((k for k, f in _KIND_FILES if (out / f).exists()), None)
+
+
+def check_output_dir(out: str | Path, kind: str | None = None) -> None:
+    """Refuse an --out this tool must not replace: a file, a folder holding anything but
+    one of its results, or (given ``kind``, the command about to write) another
+    command's result. Commands call it before they compute."""
     from .errors import OutputFolderError
 
     out = Path(out)
@@ -60,10 +77,15 @@ def check_output_dir(out: str | Path) -> None:
         raise OutputFolderError(
             f"--out {out} holds files that are not an anchorsim result ({', '.join(foreign)}"
             f"{', ...' if len(foreign) == 3 else ''}); choose a new or an empty folder")
+    other = result_kind(out) if out.is_dir() and kind is not None else None
+    if other is not None and other != kind:
+        raise OutputFolderError(
+            f"--out {out} holds a result of `anchorsim {other}`; `anchorsim {kind}` would "
+            "replace it: choose another folder (or delete that one first)")
 
 
 @contextlib.contextmanager
-def atomic_output_dir(out: str | Path) -> Iterator[Path]:
+def atomic_output_dir(out: str | Path, kind: str | None = None) -> Iterator[Path]:
     """Yield a temporary folder beside ``out``; on success it becomes ``out``.
 
     Afterwards ``out`` holds exactly this run's files: an earlier result there is replaced
@@ -73,7 +95,7 @@ def atomic_output_dir(out: str | Path) -> Iterator[Path]:
     (``OutputFolderError``) before anything is computed into it.
     """
     out = Path(out)
-    check_output_dir(out)
+    check_output_dir(out, kind)
     out.parent.mkdir(parents=True, exist_ok=True)
     _sweep_stale_temporaries(out)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
@@ -82,7 +104,8 @@ def atomic_output_dir(out: str | Path) -> Iterator[Path]:
     tmp.chmod(0o777 & ~umask)  # mkdtemp makes it private; the result folder should not be
     try:
         yield tmp
-        (tmp / MARKER).write_text(f"anchorsim {__version__}\n")
+        (tmp / MARKER).write_text(f"anchorsim {__version__}\n"
+                                  + (f"command: {kind}\n" if kind else ""))
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -39,16 +39,29 @@ def format_summary(report: dict[str, Any]) -> str:
         f"anchor margin  n_at,min = {report['anchor_safety_factor']['min']:.2f} "
         f"(required {req['anchor_safety_factor']:g}) "
         f"{'NOT MET' if 'anchor' in failed else 'ok'}",
-        f"harvester moves {moved:.1f} mm along the slope (tolerance "
+        f"harvester moves {moved:.1f} mm along the slope ("
+        f"{abs(init['settled_slide_mm']):.1f} settling when parked + "
+        f"{abs(report['harvester_slide_mm']):.1f} in the operation; tolerance "
         f"{req['slide_tolerance_mm']:g} mm); smallest wheel load "
         f"{report['min_wheel_load_kN']:.2f} kN (required "
         + ("none: lift-off allowed" if req["allow_wheel_lift_off"] else
            f"{req['min_wheel_load_kN']:g} kN") + ")",
         *([f"TIPPED OVER: {report['tip_over']['description']} (the run stops there)"]
           if report.get("tip_over") else []),
+        *_cycle_lines(report.get("cycles")),
         "verdict: " + verdict_line(v),
     ]
     return "\n".join(lines)
+
+
+def _cycle_lines(cycles: list[dict] | None) -> list[str]:
+    """One line per cycle of a many-cycle run."""
+    if not cycles:
+        return []
+    return [f"cycle {c['cycle']:>3}: peak {c['rope_tension_max_kN']:.1f} kN, anchor margin "
+            f"{c['anchor_safety_factor_min']:.2f}, slide {c['slide_mm']:.1f} mm "
+            f"(cumulative {c['cumulative_slide_mm']:.1f}), lightest wheel "
+            f"{c['min_wheel_load_kN']:.2f} kN" for c in cycles]
 
 
 def format_envelope(params: ParameterSet, record: dict[str, Any]) -> str:

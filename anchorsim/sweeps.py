@@ -194,6 +194,7 @@ def run_sweep(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan, *,
     done: set[tuple[float, ...]] = set()
     csv_path = None
     if out_dir is not None:
+        _check_sweep_folder(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
         definition = _definition(axes, params, plan, dt, duration)
         meta = out_dir / "sweep.json"
@@ -281,6 +282,26 @@ def _resumable_rows(out_dir: Path, meta: Path, csv_path: Path, definition: dict[
         r["computed"] = _computed(r)
         r["error"] = "" if r["computed"] else str(r["error"])
     return rows
+
+
+SWEEP_FILES = ("sweep.csv", "sweep.json", "sweep.png", "knee.json")
+
+
+def _check_sweep_folder(out: Path) -> None:
+    """A sweep fills its folder row by row and resumes there: refuse, before the work, a
+    folder that holds anything else (another command's result, someone's files)."""
+    from .errors import OutputFolderError
+    from .output import check_output_dir
+
+    check_output_dir(out)  # a file, a path under a file, an unwritable parent
+    if out.is_dir():
+        other = sorted(e.name for e in out.iterdir()
+                       if e.name not in SWEEP_FILES and not e.name.startswith(".sweep"))
+        if other:
+            raise OutputFolderError(
+                f"--out {out} holds files that are not this sweep's ({', '.join(other[:3])}"
+                f"{', ...' if len(other) > 3 else ''}); a sweep resumes in its own folder: "
+                "choose a new or an empty one")
 
 
 def _valid_row(row: dict[str, Any], names: list[str]) -> bool:

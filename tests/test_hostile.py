@@ -321,3 +321,39 @@ def test_an_unwritable_out_is_refused_even_for_root(tmp_path, capsys, monkeypatc
     out = locked / "run"
     err = _refused(capsys, ["simulate", "--out", str(out)], out, within_s=2.0)
     assert "cannot write" in err
+
+
+def test_found_by_a_new_user(tmp_path, capsys):
+    """A sweep into someone's folder, modes with a negative step, plan printing its table
+    before refusing its --out, a negative pause: all refused before any work."""
+    foreign = tmp_path / "mydata"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    assert main(["sweep", "slope_percent", "60:60:10", "--workers", "1", "--no-plots",
+                 "--duration", "0.1", "--out", str(foreign)]) == EXIT_INPUT
+    assert sorted(p.name for p in foreign.iterdir()) == ["notes.txt"]
+    assert "not an anchorsim result" in capsys.readouterr().err
+    result = tmp_path / "sim"  # another command's result is not a sweep to resume either
+    assert main(["simulate", "--plan", "idle", "--duration", "0.05", "--no-plots", "--out",
+                 str(result)]) == EXIT_OK
+    capsys.readouterr()
+    assert main(["sweep", "slope_percent", "60:60:10", "--workers", "1", "--no-plots",
+                 "--duration", "0.1", "--out", str(result)]) == EXIT_INPUT
+    assert "not this sweep's" in capsys.readouterr().err
+    assert not (result / "sweep.csv").exists()
+    before = sorted(p.name for p in result.iterdir())
+    assert main(["envelope", "--plan", "idle", "--duration", "0.05", "--no-map", "--out",
+                 str(result)]) == EXIT_INPUT  # would have replaced the simulate result
+    assert "holds a result of `anchorsim simulate`" in capsys.readouterr().err
+    assert sorted(p.name for p in result.iterdir()) == before
+    assert main(["simulate", "--plan", "idle", "--duration", "0.05", "--no-plots", "--out",
+                 str(result)]) == EXIT_OK  # the same command replaces its own result
+    for dt in ("-1", "0"):
+        assert main(["modes", "--dt", dt]) == EXIT_INPUT
+    capsys.readouterr()
+    assert main(["plan", "--out", str(foreign)]) == EXIT_INPUT
+    out, err = capsys.readouterr()
+    assert out == "" and "not an anchorsim result" in err
+    assert main(["simulate", "--cycles", "1", "--pause-s", "-1", "--out",
+                 str(tmp_path / "x")]) == EXIT_INPUT
+    assert ">= 0" in capsys.readouterr().err
