@@ -26,7 +26,7 @@ import numpy as np
 
 from .coordinates import INDEX, NQ, NZ
 from .harvester import HarvesterModel
-from .parameters import ParameterSet
+from .parameters import ParameterError, ParameterSet
 
 
 class EquilibriumError(RuntimeError):
@@ -90,7 +90,17 @@ def initial_state(model: HarvesterModel, params: ParameterSet, u0: np.ndarray) -
         slips = wheels.slips(np.zeros(6, dtype=bool), airborne)
         f, tension, *_ = st(ca.vertcat(qs, ca.SX.zeros(NQ), slips), u0, ca.vertcat(pu, rest))
         g1 = ca.Function("g1", [ca.vertcat(qs, rest)], [ca.vertcat(f, tension - s_r0)])
-        sol1 = _newton(g1, guess, "no-slip equilibrium")
+        try:
+            sol1 = _newton(g1, guess, "no-slip equilibrium")
+        except EquilibriumError:
+            weight = m_rope * 9.81
+            if s_r0 < weight:  # not a numerical accident: the model has no state there
+                raise ParameterError(
+                    f"{params.name}: 'pretension_kN' = {s_r0 / 1e3:g} kN is below the "
+                    f"rope's own weight ({weight / 1e3:.2g} kN): a rope this slack lies on "
+                    "the ground, and the model's rope hangs taut between winch and tree; "
+                    f"give at least {weight / 1e3:.2g} kN") from None
+            raise
         q1, rest1 = sol1[:NQ], float(sol1[NQ])
         p_full = np.concatenate([pu, [rest1]])
         x1, t1, n1, tang1, lim1 = _evaluate(st, wheels.slips_of(slips, qs, rest), q1, u0,

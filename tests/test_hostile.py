@@ -357,3 +357,22 @@ def test_found_by_a_new_user(tmp_path, capsys):
     assert main(["simulate", "--cycles", "1", "--pause-s", "-1", "--out",
                  str(tmp_path / "x")]) == EXIT_INPUT
     assert ">= 0" in capsys.readouterr().err
+
+
+def test_a_pretension_below_the_ropes_weight_is_refused_when_the_rope_cannot_hang_taut(
+        tmp_path, capsys):
+    """Found by the fuzz: 10 N on a 30 m, 0.85 kg/m rope (250 N of rope) with friction
+    that holds the machine: no taut-rope equilibrium exists. That is bad input (exit 2,
+    what to give), not a numerical failure; 0.1 kN where the machine slides onto the rope
+    (issue 12's case: 30 deg, paper-fit) still works."""
+    f = tmp_path / "slack.toml"
+    f.write_text('base = "paper-fit"\n[site]\nwheel_friction = 1.171\n[rope]\n'
+                 "pretension_kN = 0.01\n")
+    out = tmp_path / "out"
+    err = _refused(capsys, ["simulate", "--config", str(f), "--duration", "0.05", "--out",
+                            str(out)], out)
+    assert "below the rope's own weight (0.25 kN)" in err
+    assert main(["simulate", "--config", "paper-fit", "--pretension-kN", "0.1", "--duration",
+                 "0.05", "--no-plots", "--out", str(out)]) == EXIT_OK
+    assert json.loads((out / "summary.json").read_text())["initial_state"][
+        "friction_saturated"]  # it slid until the rope held it

@@ -68,7 +68,8 @@ class MotionPlan:
         if self.duration is not None and self.duration < self.moves_end_time:
             raise PlanError(
                 f"plan '{self.name}': duration_s = {self.duration:g} s is shorter than the "
-                f"moves, which end at {self.moves_end_time:g} s"
+                f"moves, which end at {self.moves_end_time:g} s (if a move is longer than "
+                "meant, check its start, end and limits)"
             )
 
     @cached_property
