@@ -66,7 +66,41 @@ class InitialState:
 
 
 def initial_state(model: HarvesterModel, params: ParameterSet, u0: np.ndarray) -> InitialState:
-    """Solve the parked harvester's static equilibrium for the crane pose in ``u0``."""
+    """Solve the parked harvester's static equilibrium for the crane pose in ``u0``.
+
+    Raises ``ParameterError`` when no equilibrium exists because the inputs leave the
+    model's ground (a rope too slack to hang taut, wheels sinking deeper than their
+    radius), ``EquilibriumError`` when the solve fails otherwise.
+    """
+    try:
+        return _initial_state(model, params, u0)
+    except EquilibriumError:
+        _explain_no_equilibrium(params)
+        raise
+
+
+def _explain_no_equilibrium(params: ParameterSet) -> None:
+    """Raise ``ParameterError`` if the inputs are outside what the model describes."""
+    weight = params["rope_linear_mass_kg_m"] * params["rope_length_m"] * 9.81
+    if params.si("pretension_kN") < weight:
+        raise ParameterError(
+            f"{params.name}: 'pretension_kN' = {params['pretension_kN']:g} kN is below the "
+            f"rope's own weight ({weight / 1e3:.2g} kN): a rope this slack lies on the "
+            "ground, and the model's rope hangs taut between winch and tree; give at least "
+            f"{weight / 1e3:.2g} kN") from None
+    load = params["harvester_mass_kg"] * 9.81 / 6  # one wheel's share, level
+    sink = load / radial_stiffness(params)
+    if sink > params["wheel_radius_m"]:
+        raise ParameterError(
+            f"{params.name}: the wheels would sink about {sink:.2g} m into the ground (one "
+            f"wheel's {load / 1e3:.3g} kN on tyre and soil in series, "
+            f"{radial_stiffness(params):.3g} N/m), deeper than their radius "
+            f"{params['wheel_radius_m']:g} m: 'soil_stiffness_N_m' = "
+            f"{params['soil_stiffness_N_m']:g} N/m is too soft for this model") from None
+
+
+def _initial_state(model: HarvesterModel, params: ParameterSet, u0: np.ndarray
+                   ) -> InitialState:
     # At rest damping does nothing, except that the tyres' tangential damping acts against
     # the slip rate, which is not zero where step 1 overloads a wheel: leave it out here.
     pu = params.replace(tyre_damping_x_N_s_m=0.0, tyre_damping_z_N_s_m=0.0).vector()
@@ -90,17 +124,7 @@ def initial_state(model: HarvesterModel, params: ParameterSet, u0: np.ndarray) -
         slips = wheels.slips(np.zeros(6, dtype=bool), airborne)
         f, tension, *_ = st(ca.vertcat(qs, ca.SX.zeros(NQ), slips), u0, ca.vertcat(pu, rest))
         g1 = ca.Function("g1", [ca.vertcat(qs, rest)], [ca.vertcat(f, tension - s_r0)])
-        try:
-            sol1 = _newton(g1, guess, "no-slip equilibrium")
-        except EquilibriumError:
-            weight = m_rope * 9.81
-            if s_r0 < weight:  # not a numerical accident: the model has no state there
-                raise ParameterError(
-                    f"{params.name}: 'pretension_kN' = {s_r0 / 1e3:g} kN is below the "
-                    f"rope's own weight ({weight / 1e3:.2g} kN): a rope this slack lies on "
-                    "the ground, and the model's rope hangs taut between winch and tree; "
-                    f"give at least {weight / 1e3:.2g} kN") from None
-            raise
+        sol1 = _newton(g1, guess, "no-slip equilibrium")
         q1, rest1 = sol1[:NQ], float(sol1[NQ])
         p_full = np.concatenate([pu, [rest1]])
         x1, t1, n1, tang1, lim1 = _evaluate(st, wheels.slips_of(slips, qs, rest), q1, u0,

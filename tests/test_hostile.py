@@ -376,3 +376,14 @@ def test_a_pretension_below_the_ropes_weight_is_refused_when_the_rope_cannot_han
                  "0.05", "--no-plots", "--out", str(out)]) == EXIT_OK
     assert json.loads((out / "summary.json").read_text())["initial_state"][
         "friction_saturated"]  # it slid until the rope held it
+
+
+def test_a_soil_too_soft_for_the_contact_model_is_refused_saying_why(tmp_path, capsys):
+    """Found by the fuzz: 1e4 N/m under a 3.3 t wheel share is metres of sinkage; the
+    equilibrium solve failed with 'Newton did not converge' (exit 1)."""
+    f = tmp_path / "bog.toml"
+    f.write_text('base = "paper-fit"\n[site]\nsoil_stiffness_N_m = 1e4\n')
+    out = tmp_path / "out"
+    err = _refused(capsys, ["simulate", "--config", str(f), "--duration", "0.05", "--out",
+                            str(out)], out)
+    assert "would sink about 3.3 m" in err and "too soft" in err
