@@ -55,6 +55,23 @@ def oscillation_ranges(signal: np.ndarray) -> np.ndarray:
     return e.ranges()
 
 
+class _Running:
+    """Running min, max and sum of per-column values fed piece by piece."""
+
+    def __init__(self) -> None:
+        self.min: Any = None
+        self.max: Any = None
+        self.sum: Any = None
+
+    def feed(self, mn: Any, mx: Any, sm: Any) -> None:
+        if self.min is None:
+            self.min, self.max, self.sum = mn, mx, sm
+        else:
+            self.min = np.minimum(self.min, mn)
+            self.max = np.maximum(self.max, mx)
+            self.sum = self.sum + sm
+
+
 class RunStatistics:
     """Accumulates a run's segments (``SimulationResult`` pieces in time order, each
     holding only its new rows) into the key figures and the summary of the whole run.
@@ -66,32 +83,18 @@ class RunStatistics:
     def __init__(self, frames: bool = True) -> None:
         self.frames = frames
         self.rows = 0
-        self._min = self._max = self._sum = None
-        self._fmin: Any = None
-        self._fmax: Any = None
-        self._fsum: Any = None
+        self.outputs = _Running()  # per output column (arrays)
+        self.table = _Running()  # per column of the segments' tables (pandas Series)
         self.tension = Extrema()
         self.last: SimulationResult | None = None  # the last row of the last segment
         self.tipped: TipOver | None = None
 
     def feed(self, seg: SimulationResult) -> None:
         y = seg.outputs
-        mn, mx, sm = y.min(axis=0), y.max(axis=0), y.sum(axis=0)
-        if self._min is None:
-            self._min, self._max, self._sum = mn, mx, sm
-        else:
-            self._min = np.minimum(self._min, mn)
-            self._max = np.maximum(self._max, mx)
-            self._sum = self._sum + sm
+        self.outputs.feed(y.min(axis=0), y.max(axis=0), y.sum(axis=0))
         if self.frames:
             df = seg.frame()
-            fmn, fmx, fsm = df.min(), df.max(), df.sum()
-            if self._fmin is None:
-                self._fmin, self._fmax, self._fsum = fmn, fmx, fsm
-            else:
-                self._fmin = np.minimum(self._fmin, fmn)
-                self._fmax = np.maximum(self._fmax, fmx)
-                self._fsum = self._fsum + fsm
+            self.table.feed(df.min(), df.max(), df.sum())
         self.tension.feed(seg.rope_tension * 1e-3)
         self.rows += y.shape[0]
         # Only the last row is kept (the run's end: its slide, time and inputs), so that
@@ -113,22 +116,23 @@ class RunStatistics:
         t_end = float(last.time[-1])
         init = last.initial
         return {
-            "rope_tension_min_kN": self._out(self._min, "rope_tension_N") * 1e-3,
-            "rope_tension_max_kN": self._out(self._max, "rope_tension_N") * 1e-3,
-            "rope_tension_mean_kN": self._out(self._sum, "rope_tension_N") * 1e-3 / self.rows,
+            "rope_tension_min_kN": self._out(self.outputs.min, "rope_tension_N") * 1e-3,
+            "rope_tension_max_kN": self._out(self.outputs.max, "rope_tension_N") * 1e-3,
+            "rope_tension_mean_kN": self._out(self.outputs.sum, "rope_tension_N") * 1e-3
+            / self.rows,
             "rope_tension_range_kN": float(ranges.max(initial=0.0)),
-            "rope_safety_factor_min": self._out(self._min, "rope_safety_factor"),
-            "anchor_safety_factor_min": self._out(self._min, "anchor_safety_factor"),
+            "rope_safety_factor_min": self._out(self.outputs.min, "rope_safety_factor"),
+            "anchor_safety_factor_min": self._out(self.outputs.min, "anchor_safety_factor"),
             "harvester_slide_mm": float(last.displacement("body_x")[-1] * 1e3),
-            "min_wheel_load_kN": min(self._out(self._min, n) for n in names) * 1e-3,
-            "stability_margin_min": self._out(self._min, "stability_margin"),
+            "min_wheel_load_kN": min(self._out(self.outputs.min, n) for n in names) * 1e-3,
+            "stability_margin_min": self._out(self.outputs.min, "stability_margin"),
             "tipped_over": self.tipped is not None,
             # The run ends before the crane stops (a --duration shorter than the plan's
             # moves) and not because the machine tipped: a verdict would cover less than
             # the operation.
             "partial": bool(self.tipped is None and t_end - last.plan_t0
                             < last.plan.moves_end_time - 0.5 * last.dt),
-            "boom_lifting_moment_max_kNm": self._out(self._max, "boom_lifting_moment_N_m")
+            "boom_lifting_moment_max_kNm": self._out(self.outputs.max, "boom_lifting_moment_N_m")
             * 1e-3,
             "initial_rope_tension_kN": init.rope_tension * 1e-3,
             "initial_slide_mm": init.slide * 1e3,
@@ -144,10 +148,10 @@ class RunStatistics:
         ranges = self.tension.ranges()
 
         def mm(col: str) -> dict[str, float]:
-            return {"min": float(self._fmin[col]), "max": float(self._fmax[col])}
+            return {"min": float(self.table.min[col]), "max": float(self.table.max[col])}
 
         def mmm(col: str) -> dict[str, float]:
-            return {**mm(col), "mean": float(self._fsum[col]) / self.rows}
+            return {**mm(col), "mean": float(self.table.sum[col]) / self.rows}
 
         tipped = self.tipped
         return {
