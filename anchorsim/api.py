@@ -189,11 +189,7 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
         legs = simulate_cycles(params, plan, cycles.count, pause_s=cycles.pause_s,
                                back=cycles.back, dt=dt, segment_steps=SEGMENT_STEPS,
                                progress=lambda d, n: progress(d, n))
-        rest = plan.total_duration - plan.moves_end_time
-        pause = rest if cycles.pause_s is None else cycles.pause_s
-        back = cycles.back or plan
-        n_steps = cycles.count * round((plan.moves_end_time + back.moves_end_time
-                                        + 2 * pause) / dt)
+        n_steps, pause = legs.total_steps, legs.pause_s
         pieces = ((p.cycle, p.result) for p in legs)
     every = max(1, round(1.0 / (csv_rate * dt)))
     columns = 110  # the table's columns, about

@@ -464,15 +464,15 @@ def simulate_cycles(
     segment_steps: int = 50_000,
     progress: Callable[[int, int], None] | None = None,
     compile: bool = True,
-) -> Iterator[CycleSegment]:
+) -> CycleRun:
     """``cycles`` crane cycles, state carried over: each the plan ("there", e.g. from the
     cutting to the stacking site) and the way back (``back``, default
     ``trajectories.mirrored(plan)``), each leg followed by ``pause_s`` at rest (default:
     the plan's own rest after its moves). In segments as ``simulate_segments``; stops
     where the machine tips over.
     """
-    legs, lengths, run = _cycle_legs(params, plan, cycles, pause_s, back, dt, compile)
-    return _cycles(run, legs, lengths, cycles, segment_steps, progress)
+    legs, lengths, run, pause = _cycle_legs(params, plan, cycles, pause_s, back, dt, compile)
+    return CycleRun(run, legs, lengths, cycles, pause, segment_steps, progress)
 
 
 def _cycle_legs(params, plan, cycles, pause_s, back, dt, compile):
@@ -493,23 +493,34 @@ def _cycle_legs(params, plan, cycles, pause_s, back, dt, compile):
         raise ParameterError(f"pause must be a number of seconds >= 0, got {pause_s!r}")
     legs = [("there", there), ("back", back)]
     lengths = [max(1, round((p.moves_end_time + pause) / run.dt)) for _, p in legs]
-    return legs, lengths, run
+    return legs, lengths, run, float(pause)
 
 
-def _cycles(run: _Run, legs: list, lengths: list[int], cycles: int, segment_steps: int,
-            progress: Callable[[int, int], None] | None) -> Iterator[CycleSegment]:
-    total = cycles * sum(lengths)
-    report = (lambda d: progress(d, total)) if progress else (lambda d: None)
-    x, start = run.init.x0, 0
-    for c in range(cycles):
-        for (leg, p), n in zip(legs, lengths, strict=True):
-            seg = None
-            for seg in _leg(run, p, x, start, n, segment_steps, report):
-                yield CycleSegment(c, leg, seg)
-                if seg.tipped is not None:
-                    return
-            x = seg.states[-1]
-            start += n
+class CycleRun:
+    """The pieces of a many-cycle run (``simulate_cycles``), iterated once; it knows its
+    pause after each leg [s] and its steps in all before the work."""
+
+    def __init__(self, run: _Run, legs: list, lengths: list[int], cycles: int,
+                 pause_s: float, segment_steps: int,
+                 progress: Callable[[int, int], None] | None) -> None:
+        self._run, self._legs, self._lengths = run, legs, lengths
+        self.cycles, self.pause_s = cycles, pause_s
+        self.total_steps = cycles * sum(lengths)
+        self._segment_steps, self._progress = segment_steps, progress
+
+    def __iter__(self) -> Iterator[CycleSegment]:
+        run, total, progress = self._run, self.total_steps, self._progress
+        report = (lambda d: progress(d, total)) if progress else (lambda d: None)
+        x, start = run.init.x0, 0
+        for c in range(self.cycles):
+            for (leg, p), n in zip(self._legs, self._lengths, strict=True):
+                seg = None
+                for seg in _leg(run, p, x, start, n, self._segment_steps, report):
+                    yield CycleSegment(c, leg, seg)
+                    if seg.tipped is not None:
+                        return
+                x = seg.states[-1]
+                start += n
 
 
 def _shifted(inputs: Callable[[np.ndarray], np.ndarray], t0: float
@@ -526,6 +537,6 @@ def _nice_below(x: float) -> float:
     return 10.0 ** (e - 1)
 
 
-__all__ = ["CycleSegment", "SimulationResult", "TipOver", "UnstableStepError",
+__all__ = ["CycleRun", "CycleSegment", "SimulationResult", "TipOver", "UnstableStepError",
            "memory_budget_bytes", "parked_inputs", "plan_inputs", "simulate", "simulate_cycles",
            "simulate_segments", "step_bytes", "tip_over", "tip_over_detector"]
