@@ -8,11 +8,15 @@ compiler the function runs in CasADi's virtual machine (about 8x slower) with a 
 
 from __future__ import annotations
 
+import atexit
+import contextlib
+import functools
 import hashlib
 import logging
 import os
 import platform
 import shutil
+import stat
 import subprocess
 import tempfile
 from pathlib import Path
@@ -59,22 +63,62 @@ def _cpu_model() -> str:
     return platform.processor()
 
 
-def _writable(lib: Path) -> Path:
-    """``lib``, or the same name in a temporary cache when its folder cannot be written
-    (a read-only home, a full disk): the run goes on, compiling once per process."""
+def trusted(path: Path) -> str | None:
+    """Why code at ``path`` (a compiled model or its folder) must not be loaded, or None.
+
+    Loaded code runs with the user's rights, so it must come from a place only the user
+    (or root) can change: the file and every folder above it owned by the user or root,
+    none writable by others (unless sticky, as ``/tmp``: others can't replace what is in
+    it), and the file itself no link."""
+    uid = os.geteuid()
     try:
-        lib.parent.mkdir(parents=True, exist_ok=True)
-        probe = lib.parent / f".probe-{os.getpid()}"
+        st = path.lstat()
+    except OSError as exc:
+        return f"{path}: {exc.strerror}"
+    if path.suffix == ".so" and not stat.S_ISREG(st.st_mode):
+        return f"{path} is not a regular file"
+    for p in (path, *path.absolute().parents):
+        try:
+            st = p.stat()
+        except OSError as exc:
+            return f"{p}: {exc.strerror}"
+        if st.st_uid not in (uid, 0):
+            return f"{p} belongs to another user (uid {st.st_uid})"
+        others_write = st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
+        if others_write and not (p != path and st.st_mode & stat.S_ISVTX):
+            return f"{p} is writable by others (mode {stat.S_IMODE(st.st_mode):o})"
+    return None
+
+
+@functools.cache
+def _private_cache() -> Path:
+    """A private folder (0700, unpredictable name) for this process's compiled models
+    when the cache folder cannot be used; removed at exit."""
+    path = Path(tempfile.mkdtemp(prefix="anchorsim-cache-"))
+    atexit.register(shutil.rmtree, path, ignore_errors=True)
+    return path
+
+
+def _usable_cache() -> Path:
+    """The cache folder (made private if new), or this process's private folder when it
+    cannot be written or is not the user's alone (with a warning saying why)."""
+    folder = cache_dir()
+    try:
+        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+        probe = folder / f".probe-{os.getpid()}"
         probe.write_bytes(b"")
         probe.unlink()
-        return lib
     except OSError as exc:
-        fallback = Path(tempfile.gettempdir()) / f"anchorsim-cache-{os.getuid()}"
-        fallback.mkdir(parents=True, exist_ok=True)
-        log.warning("cannot write the model cache %s (%s); using %s for this run (set "
-                    "ANCHORSIM_CACHE to a writable folder to keep compiled models)",
-                    lib.parent, exc.strerror or exc, fallback)
-        return fallback / lib.name
+        why = f"cannot write the model cache {folder} ({exc.strerror or exc})"
+    else:
+        why = trusted(folder)
+        if why is None:
+            return folder
+        why = f"will not load compiled code from {folder}: {why}"
+    fallback = _private_cache()
+    log.warning("%s; compiling into the private folder %s for this run (set ANCHORSIM_CACHE "
+                "to a folder only you can write to keep compiled models)", why, fallback)
+    return fallback
 
 
 def compile_function(fn: ca.Function) -> tuple[ca.Function, bool]:
@@ -86,18 +130,20 @@ def compile_function(fn: ca.Function) -> tuple[ca.Function, bool]:
         ``compiled`` is False when no compiler was available and ``fn`` itself is returned.
     """
     key = structural_key(fn)
-    lib = cache_dir() / f"{fn.name()}_{key}.so"
-    if lib.exists():
-        return ca.external(fn.name(), str(lib)), True
-    fallback = Path(tempfile.gettempdir()) / f"anchorsim-cache-{os.getuid()}" / lib.name
-    if fallback.exists():  # compiled by an earlier run that could not write the cache
-        return ca.external(fn.name(), str(fallback)), True
+    folder = _usable_cache()
+    lib = folder / f"{fn.name()}_{key}.so"
+    if lib.exists() or lib.is_symlink():
+        why = trusted(lib)
+        if why is None:
+            return ca.external(fn.name(), str(lib)), True
+        log.warning("will not load %s (%s); compiling it anew", lib, why)
+        with contextlib.suppress(OSError):  # in the user's own folder: safe to replace
+            lib.unlink()
     cc = compiler()
     if cc is None:
         log.warning("no C compiler found: running the model in CasADi's virtual machine "
                     "(~8x slower); install gcc for full speed")
         return fn, False
-    lib = _writable(lib)
     with tempfile.TemporaryDirectory(prefix="anchorsim-cg-") as tmp:
         src = Path(tmp) / f"{fn.name()}.c"
         gen = ca.CodeGenerator(src.name, {"with_header": False})
@@ -110,5 +156,6 @@ def compile_function(fn: ca.Function) -> tuple[ca.Function, bool]:
         # Atomic publish: a concurrent run sees either no library or a complete one.
         tmp_lib = lib.with_suffix(f".{os.getpid()}.tmp")
         shutil.copyfile(out, tmp_lib)
+        tmp_lib.chmod(0o700)
         os.replace(tmp_lib, lib)
     return ca.external(fn.name(), str(lib)), True

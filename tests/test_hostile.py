@@ -98,18 +98,6 @@ def test_an_unwritable_out_is_refused_before_the_work(tmp_path, capsys):
         locked.chmod(0o700)
 
 
-def test_an_unwritable_cache_falls_back_to_a_temporary_one_with_a_warning(tmp_path, caplog):
-    from anchorsim.model import compiled
-
-    blocker = tmp_path / "file"
-    blocker.write_text("x")
-    with caplog.at_level(logging.WARNING, logger="anchorsim"):
-        lib = compiled._writable(blocker / "cache" / "rhs_abc.so")
-    assert lib.name == "rhs_abc.so" and lib.parent.is_dir()
-    assert os.access(lib.parent, os.W_OK)
-    assert "cannot write the model cache" in caplog.text
-
-
 def test_duplicate_keys_are_refused_in_plan_json_and_toml(tmp_path, capsys):
     text = json.dumps(PAPER)
     dup = text.replace('"start_deg": 0.0,', '"start_deg": 0.0, "start_deg": 30.0,', 1)
