@@ -99,7 +99,9 @@ def optimize(site: str | Path | None = None, config: str | None = None, *,
 
     if mode not in ("both", "pretension", "timing"):
         raise ValueError(f"mode must be 'both', 'pretension' or 'timing', got {mode!r}")
-    if site is None and config is not None and str(config).endswith(".toml"):
+    from .config import is_config_file
+
+    if site is None and is_config_file(config):
         site, config = config, None  # one language: a config file is a site file
     return optimize_and_check(load_site(site, base=config), mode, max_iter=max_iter)
 

@@ -462,7 +462,9 @@ def optimize(site_file: Path | None, config: str | None, pretension_only: bool,
     if pretension_only and timing_only:
         raise click.UsageError("give at most one of --pretension-only and --timing-only")
     mode = "pretension" if pretension_only else ("timing" if timing_only else "both")
-    if site_file is None and config is not None and str(config).endswith(".toml"):
+    from .config import is_config_file
+
+    if site_file is None and is_config_file(config):
         # One language: a config file is a site file (its machine, task and requirements).
         site = load_site(config)
     else:

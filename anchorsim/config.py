@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from anchorsim.model.judge import Requirements
-from anchorsim.model.parameters import ParameterSet, load_parameters, read_toml
+from anchorsim.model.parameters import ParameterSet, builtin_names, load_parameters
 from anchorsim.optimize.site import load_site
 from anchorsim.trajectories import MotionPlan
 
@@ -49,14 +49,20 @@ class RunConfig:
 def load_run_config(config: str | Path | None) -> RunConfig:
     """The run ``config`` names: a built-in parameter set or a TOML file (``None``: the
     paper's set), validated as a site (errors name the file and the place)."""
-    path = Path(str(config)) if config is not None else None
-    if path is None or path.suffix != ".toml" or not path.is_file():
+    if not is_config_file(config):
         return RunConfig(load_parameters(config))
-    site = load_site(path)
-    has_task = bool(read_toml(path).get("task"))
+    site = load_site(Path(str(config)))
+    has_task = site.has_task
     return RunConfig(site.params, site.baseline if has_task else DEFAULT_PLAN,
                      site.cycle_time + site.settle_time if has_task else None,
                      site.requirements, site.cycles, site.pause_s)
+
+
+def is_config_file(config: str | Path | None) -> bool:
+    """Whether ``config`` names a config file (whatever its name ends in), not a built-in
+    parameter set: a file's meaning does not depend on how it is named."""
+    return (config is not None and str(config) not in builtin_names()
+            and Path(str(config)).is_file())
 
 
 __all__ = ["RunConfig", "load_run_config"]

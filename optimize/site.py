@@ -45,13 +45,16 @@ from typing import Any
 from anchorsim.model import anchor_tree
 from anchorsim.model.judge import Requirements
 from anchorsim.model.parameters import (
+    SITE_TABLES,
     ParameterError,
     ParameterSet,
+    builtin_names,
     parameters_from_mapping,
     read_toml,
     species_parameters,
 )
 from anchorsim.trajectories import (
+    BUILTIN_PLANS,
     LINK_BY_NAME,
     LINK_NAMES,
     MotionPlan,
@@ -155,6 +158,7 @@ class Site:
     name: str = "baseline"
     cycles: int | None = None  # [task] cycles: the plan there and back this many times
     pause_s: float | None = None  # [task] pause_s: at rest after each leg of a cycle
+    has_task: bool = False  # the file (or a file it builds on) has a [task] table
 
 
 
@@ -184,6 +188,63 @@ def anchor_capacity_kN(species: str, diameter_m: float, height_m: float,
                                  sp["anchor_stem_form_factor"])
     m_crit = anchor_tree.critical_moment(sp["anchor_c_reg_N_m_kg"], stem)
     return anchor_tree.tie_point_capacity(m_crit, attachment_height_m) / 1e3
+
+
+def _table(value: Any, where: str) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise ParameterError(f"{where} must be a table ([...] with keys), got "
+                             f"{type(value).__name__} {value!r}")
+    return value
+
+
+def _own_site_tables(data: dict[str, Any], source: str, base_dir: Path | None
+                     ) -> dict[str, dict[str, Any]]:
+    """The site tables one file writes, checked for shape, its plan file's path made
+    absolute (a path is relative to the file that wrote it)."""
+    own: dict[str, dict[str, Any]] = {}
+    for name in SITE_TABLES:
+        if name in data:
+            own[name] = dict(_table(data[name], f"{source}: [{name}]"))
+    task = own.get("task", {})
+    if "rule" in task:
+        rules = task["rule"]
+        if not isinstance(rules, list):
+            raise ParameterError(f"{source}: [task] rule must be an array of tables "
+                                 f"([[task.rule]]), got {type(rules).__name__} {rules!r}")
+        for i, r in enumerate(rules):
+            _table(r, f"{source}: [[task.rule]] #{i + 1}")
+    plan = task.get("plan")
+    if isinstance(plan, str) and plan not in BUILTIN_PLANS and base_dir is not None:
+        task["plan"] = str((base_dir / plan).absolute())
+    for link, value in own.get("links", {}).items():
+        own["links"][link] = dict(_table(value, f"{source}: [links.{link}]"))
+    return own
+
+
+def site_tables(data: dict[str, Any], source: str, base_dir: Path | None = None,
+                _seen: tuple[Path, ...] = ()) -> dict[str, dict[str, Any]]:
+    """The site tables (``SITE_TABLES``) of a file and of every file it builds on through
+    ``base``: a file's meaning does not depend on how it is reached. A file's own keys
+    win over its base's, key by key (``[links.X]`` link by link; ``[[task.rule]]`` as a
+    whole list)."""
+    merged: dict[str, dict[str, Any]] = {}
+    base = data.get("base", "paper")
+    if isinstance(base, str) and base not in builtin_names():
+        path = Path(base) if base_dir is None else base_dir / base
+        if path.is_file():  # else the parameter layer says what is wrong with it
+            resolved = path.resolve()
+            if resolved in _seen:
+                raise ParameterError(f"{path}: 'base' files refer to each other in a loop")
+            merged = site_tables(read_toml(path), str(path), path.parent, (*_seen, resolved))
+    for name, table in _own_site_tables(data, source, base_dir).items():
+        into = merged.setdefault(name, {})
+        if name == "links":
+            for link, keys in table.items():
+                into[link] = {**into.get(link, {}), **keys}
+        else:
+            into.update(table)
+    return merged
+
 
 
 def site_requirements(data: dict[str, Any], source: str) -> Requirements:
@@ -229,14 +290,13 @@ def _check_reach(baseline: MotionPlan, links: dict[str, LinkLimits], params: Par
                 f"acceleration {c.max_acceleration / k:g} {u}/s2 ([crane] {name}_*)")
 
 
-def task_plan(data: dict[str, Any], base_dir: Path | None = None) -> MotionPlan:
-    """The ``[task] plan`` (a built-in plan's name or a plan file relative to
-    ``base_dir``; default the paper's Tab. 2)."""
-    name = data.get("task", {}).get("plan", "paper")
+def task_plan(tables: dict[str, Any]) -> MotionPlan:
+    """The ``[task] plan`` of a file's site tables (``site_tables``: a plan file's path is
+    absolute there): a built-in plan's name or a plan file; default the paper's Tab. 2."""
+    name = tables.get("task", {}).get("plan", "paper")
     if not isinstance(name, str):
         raise ParameterError("[task] plan: a built-in plan's name or a plan file's path")
-    path = Path(name) if base_dir is None else base_dir / name
-    return load_plan(str(path) if path.suffix == ".json" else name)
+    return load_plan(name)
 
 
 def baseline_site(base: str = "paper", **requirements: Any) -> Site:
@@ -261,11 +321,12 @@ def load_site(path: str | Path | None, base: str | None = None) -> Site:
 def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None = None) -> Site:
     """Validate a parsed site file (paths in it relative to ``base_dir``)."""
     data = dict(data)
+    tables = site_tables(data, source, base_dir)  # this file's and its bases'
     params = parameters_from_mapping(data, source=source, base_dir=base_dir)
     capacity_source = ("root plate, M_crit = C_reg x stem mass / h_tie"
                        if params["anchor_capacity_kN"] == 0 else "anchor_capacity_kN")
-    req = site_requirements(data, source)
-    opt = data.get("optimize", {})
+    req = site_requirements(tables, source)
+    opt = tables.get("optimize", {})
     _only(opt, ("pretension_min_kN", "pretension_max_kN", "time_step_s"), f"{source} [optimize]")
     time_step = _num(opt.get("time_step_s", Site.time_step), f"{source} [optimize] time_step_s")
     # Default: 1 kN, or 1 kN above a constant-pull winch's deadband (below it the drum
@@ -287,7 +348,7 @@ def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None =
         except ParameterError as exc:
             raise ParameterError(f"{source} [optimize] {key} = {value:g} kN: {exc}") from None
 
-    task = data.get("task", {})
+    task = tables.get("task", {})
     _only(task, ("plan", "cycle_time_s", "settle_time_s", "rule", "cycles", "pause_s"),
           f"{source} [task]")
     cycles = task.get("cycles")
@@ -296,11 +357,11 @@ def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None =
         raise ParameterError(f"{source} [task] cycles: a whole number >= 1, got {cycles!r}")
     pause = (None if "pause_s" not in task else
              _num(task["pause_s"], f"{source} [task] pause_s", 0.0, False))
-    baseline = task_plan(data, base_dir)
+    baseline = task_plan(tables)
     cycle = _num(task.get("cycle_time_s", baseline.total_duration), f"{source} [task] cycle_time_s")
     settle = _num(task.get("settle_time_s", 2.0), f"{source} [task] settle_time_s", 0.0, False)
     links: dict[str, LinkLimits] = {}
-    given = data.get("links", {})
+    given = tables.get("links", {})
     for name in given:
         if name not in LINK_BY_NAME:
             close = difflib.get_close_matches(name, LINK_NAMES, n=1)
@@ -339,6 +400,6 @@ def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None =
         pretension_range_kN=(lo, hi), settle_time=settle,
         requirements=req, time_step=time_step,
         rules=tuple(rules), anchor_capacity_source=capacity_source,
-        name=Path(source).stem if source.endswith(".toml") else source,
-        cycles=cycles, pause_s=pause,
+        name=Path(source).stem if base_dir is not None else source,
+        cycles=cycles, pause_s=pause, has_task=bool(tables.get("task")),
     )

@@ -3,7 +3,6 @@ nothing written, in bounded time and memory (specific cases, then a Hypothesis f
 
 import copy
 import json
-import logging
 import math
 import os
 import time
