@@ -3,19 +3,26 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from anchorsim.model.horizon import Horizon, as_horizon
 from anchorsim.model.judge import Requirements, judge
-from anchorsim.model.parameters import ParameterError, ParameterSet
+from anchorsim.model.parameters import ParameterSet
 from anchorsim.model.simulation import DEFAULT_DT, SimulationResult
 from anchorsim.model.simulation import simulate as _simulate
 from anchorsim.model.statistics import PlotRows, RunStatistics
 from anchorsim.report import format_summary
 from anchorsim.trajectories import MotionPlan, load_plan, plan_to_dict
 
-from .output import atomic_output_dir, check_output_dir, progress_bar, provenance, write_json
+from .output import (
+    atomic_output_dir,
+    check_output_dir,
+    claims_output,
+    progress_bar,
+    provenance,
+    write_json,
+)
 
 
 def simulate(config: str | Path | ParameterSet | None = None,
@@ -26,10 +33,11 @@ def simulate(config: str | Path | ParameterSet | None = None,
 
     Parameters
     ----------
-    config : str, path, ParameterSet or None
-        ``"paper"`` (default), ``"paper-fit"``, a TOML file of overrides, or a set.
-    plan : str, path or MotionPlan
-        ``"paper"`` (default), ``"idle"``, a plan file, or a plan.
+    config : str, path, mapping, ParameterSet or None
+        ``"paper"`` (default), ``"paper-fit"``, a TOML file of overrides, a mapping of
+        the same (``{"base": "paper-fit", "site": {"slope_percent": 70}}``), or a set.
+    plan : str, path, MotionPlan or None
+        ``"paper"`` (default; also None), ``"idle"``, a plan file, or a plan.
     slope_percent, pretension_kN : float, optional
         Shortcuts for the two most changed inputs [%], [kN].
     dt : float
@@ -53,7 +61,8 @@ def simulate(config: str | Path | ParameterSet | None = None,
     changes.update(overrides)
     if changes:
         params = params.replace(source="Python API", **changes)
-    return _simulate(params, plan if isinstance(plan, MotionPlan) else load_plan(plan),
+    return _simulate(params, plan if isinstance(plan, MotionPlan)
+                     else load_plan("paper" if plan is None else plan),
                      dt=dt, duration=duration)
 
 
@@ -76,7 +85,8 @@ def sweep(axes: dict[str, str | float], config: str | Path | ParameterSet | None
 
     params = config if isinstance(config, ParameterSet) else load_parameters(config)
     parsed = [parse_axis(k, str(v)) for k, v in axes.items()]
-    return run_sweep(parsed, params, plan if isinstance(plan, MotionPlan) else load_plan(plan),
+    return run_sweep(parsed, params, plan if isinstance(plan, MotionPlan)
+                     else load_plan("paper" if plan is None else plan),
                      out_dir=Path(out_dir) if out_dir else None, dt=dt, duration=duration,
                      workers=workers, scheduler=scheduler, plots=out_dir is not None,
                      requirements=requirements)
@@ -112,8 +122,10 @@ def run_figures(stats: RunStatistics) -> dict[str, Any]:
             "tip_over_description": stats.tipped.describe() if stats.tipped else None}
 
 
-def simulation_report(stats: RunStatistics, req: Requirements) -> dict[str, Any]:
-    """summary.json content: key figures, verdict, inputs and provenance."""
+def simulation_report(stats: RunStatistics, req: Requirements,
+                      plan: MotionPlan | None = None) -> dict[str, Any]:
+    """summary.json content: key figures, verdict, inputs (``plan``: the plan run, over
+    many cycles the way there; default the last piece's) and provenance."""
     res = stats.last
     summary = stats.summary()
     summary["verdict"] = judge(run_figures(stats), req).as_dict()
@@ -121,7 +133,7 @@ def simulation_report(stats: RunStatistics, req: Requirements) -> dict[str, Any]
         "parameter_set": res.params.name,
         "parameters": res.params.as_dict(),
         "parameter_sources": dict(res.params.sources),
-        "plan": plan_to_dict(res.plan),
+        "plan": plan_to_dict(plan or res.plan),
         "time_step_s": res.dt,
         "duration_s": float(res.time[-1]),
         "requirements": req.as_dict(),
@@ -134,16 +146,6 @@ PLOT_ROWS = 100_000  # rows kept for the plots (up to twice this): every k-th st
 # On disk per step: the parquet table (about 8 bytes per column before compression) and
 # the csv rows (about 12 characters per value).
 DISK_BYTES_PER_VALUE = 8
-
-
-@dataclass(frozen=True)
-class Cycles:
-    """Repeat the plan there and back ``count`` times, state carried over
-    (``model.simulation.simulate_cycles``)."""
-
-    count: int
-    pause_s: float | None = None  # more rest after each leg's own duration; None: 0
-    back: MotionPlan | None = None  # the way back; None: the plan played backwards
 
 
 def cycle_records(per_cycle: dict[int, RunStatistics]) -> list[dict[str, Any]]:
@@ -179,17 +181,19 @@ def cycle_record(cycle: int, stats: RunStatistics, previous: dict[str, Any] | No
             "tipped_over": kf["tipped_over"]}
 
 
+@claims_output("simulate")
 def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
-                   duration: float | None, out_dir: Path, plots: bool = True,
+                   horizon: Horizon | float | None = None, out_dir: Path, plots: bool = True,
                    csv_rate: float = 1000.0, requirements: Requirements | None = None,
-                   fail_unsafe: bool = False, cycles: Cycles | None = None,
+                   fail_unsafe: bool = False,
                    echo: Callable[[str], None] = print) -> SimulationResult:
-    """Simulate, streaming the time series into the result folder (written atomically),
-    judge and print the key figures. Memory stays bounded by one segment however long
-    the run; a run longer than ``PLOT_ROWS`` steps is plotted (and returned) every k-th
-    step (summary.json ``plots_every_steps``). With ``cycles``, the plan there and back
-    that many times; the verdict covers them all and summary.json lists each."""
-    from anchorsim.model.simulation import simulate_cycles, simulate_segments, steps_of
+    """Simulate over ``horizon`` (``model.horizon.Horizon``; a number: one operation that
+    long; None: the plan's duration), streaming the time series into the result folder
+    (written atomically), judge and print the key figures. Memory stays bounded by one
+    segment however long the run; a run longer than ``PLOT_ROWS`` steps is plotted (and
+    returned) every k-th step (summary.json ``plots_every_steps``). Over many cycles the
+    verdict covers them all and summary.json lists each."""
+    from anchorsim.model.simulation import simulate_over
 
     from .errors import UnsafeResultError
     from .output import TimeseriesWriter, check_free_space
@@ -197,19 +201,12 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
     req = requirements or Requirements()
     check_output_dir(out_dir, "simulate")  # before the work, not after it
     plan = plan if isinstance(plan, MotionPlan) else load_plan(plan)
-    if cycles is not None and duration is not None:
-        raise ParameterError("give a duration or a number of cycles, not both")
-    if cycles is None:
-        n_steps = steps_of(plan, dt, duration)
-        pieces = ((0, seg) for seg in simulate_segments(
-            params, plan, dt=dt, duration=duration, segment_steps=SEGMENT_STEPS,
-            progress=lambda d, n: progress(d, n)))
-    else:  # simulate_cycles checks its inputs before it returns the pieces
-        legs = simulate_cycles(params, plan, cycles.count, pause_s=cycles.pause_s,
-                               back=cycles.back, dt=dt, segment_steps=SEGMENT_STEPS,
-                               progress=lambda d, n: progress(d, n))
-        n_steps, pause = legs.total_steps, legs.pause_s
-        pieces = ((p.cycle, p.result) for p in legs)
+    horizon = as_horizon(horizon)
+    cycles = horizon.cycles
+    legs = simulate_over(params, plan, horizon, dt=dt, segment_steps=SEGMENT_STEPS,
+                         progress=lambda d, n: progress(d, n))  # checked before the work
+    n_steps, pause = legs.total_steps, legs.pause_s
+    pieces = ((p.cycle, p.result) for p in legs)
     every = max(1, round(1.0 / (csv_rate * dt)))
     columns = 110  # the table's columns, about
     check_free_space(out_dir.parent, n_steps * columns * DISK_BYTES_PER_VALUE * (1 + 1.5 / every),
@@ -231,12 +228,15 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
         finally:
             writer.close()
         res, plot_every = kept.result()
-        report = simulation_report(stats, req)
+        report = simulation_report(stats, req, legs.plan)
         report["plots_every_steps"] = plot_every
+        report["horizon"] = horizon.as_dict()
         if cycles is not None:
             report["cycles"] = cycle_records(per_cycle)
-            report["cycle_plan"] = {"count": cycles.count, "pause_s": pause,
-                                    "back": plan_to_dict(cycles.back) if cycles.back
+            report["cycle_plan"] = {"count": cycles, "pause_s": pause,
+                                    "leg_s": horizon.leg_duration(plan),
+                                    "settle_s": horizon.settle_s,
+                                    "back": plan_to_dict(horizon.back) if horizon.back
                                     else "the plan played backwards in time"}
         write_json(tmp / "summary.json", report)
         names = []

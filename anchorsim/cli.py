@@ -105,7 +105,8 @@ DT_OPTION = click.option("--dt", type=POSITIVE, default=DEFAULT_DT, show_default
                          metavar="SECONDS", help="Fixed RK4 time step [s].")
 DURATION_OPTION = click.option(
     "--duration", type=FINITE, default=None, metavar="SECONDS",
-    help="Simulated time [s] (default: the plan's; longer keeps the crane still).")
+    help="Simulated time [s] of one operation (default: the config's [task], its cycle and "
+         "settling time, else the plan's duration; longer keeps the crane still).")
 _REQUIREMENT_OPTIONS = (
     click.option("--required-rope-factor", "rope_safety_factor", type=FINITE, default=None,
                  metavar="N", help="Required rope margin [n_r] (breaking force / tension); "
@@ -274,8 +275,9 @@ def plan(plan_name: str, rate_hz: float, out_dir: Path, no_plots: bool,
               help="Repeat the plan there and back N times, the state carried over (the "
               "verdict covers every cycle; summary.json lists each, fig_cycles.png).")
 @click.option("--pause-s", type=NON_NEGATIVE, default=None, metavar="SECONDS",
-              help="More rest after each leg of a cycle, beyond the plan's own duration [s] "
-              "(default 0).")
+              help="More rest after each leg of a cycle, beyond the cycle time (the config's "
+              "[task] cycle_time_s, else the plan's duration) [s] (default: the config's "
+              "[task] pause_s, else 0).")
 @click.option("--return-plan", default=None, metavar="FILE.json",
               help="The way back of a cycle (default: the plan played backwards in time).")
 @requirement_options
@@ -293,22 +295,16 @@ def simulate(config: str | None, plan_name: str, slope: float | None,
     """
     from anchorsim.trajectories import load_plan
 
-    from .api import Cycles, run_simulation
+    from .api import run_simulation
+    from .config import command_horizon
 
     run = _run_config(config)
     params = _parameters(run.params, slope, pretension, winch)
-    if cycles is None and duration is None and run.cycles is not None:
-        cycles = run.cycles  # the config's [task] cycles
-        pause_s = run.pause_s if pause_s is None else pause_s
-    if cycles is None and (pause_s is not None or return_plan is not None):
-        raise click.UsageError("--pause-s and --return-plan go with --cycles N")
-    repeat = None if cycles is None else Cycles(
-        cycles, pause_s, load_plan(return_plan) if return_plan else None)
-    run_simulation(params, plan_name or run.plan, dt=dt,
-                   duration=duration if duration is not None or repeat else run.duration_s,
-                   out_dir=out_dir,
+    horizon = command_horizon(run, duration=duration, cycles=cycles, pause_s=pause_s,
+                              back=load_plan(return_plan) if return_plan else None)
+    run_simulation(params, plan_name or run.plan, dt=dt, horizon=horizon, out_dir=out_dir,
                    plots=not no_plots, csv_rate=csv_rate, requirements=requirements,
-                   fail_unsafe=fail_unsafe, cycles=repeat, echo=click.echo)
+                   fail_unsafe=fail_unsafe, echo=click.echo)
 
 
 @cli.command()
@@ -335,7 +331,9 @@ def modes(config: str | None, plan_name: str, slope: float | None, pretension: f
     click.echo(format_modes(params, modal, dt=dt, max_hz=max_hz))
 
 
-@cli.command(context_settings={"ignore_unknown_options": False})
+# Unknown options pass as arguments: an axis may start below zero (-1.5:-0.5:0.5); a
+# mistyped option is then refused by name among the axes.
+@cli.command(context_settings={"ignore_unknown_options": True})
 @click.argument("axes", nargs=-1, required=True, metavar="PARAM START:STOP:STEP [...]")
 @CONFIG_OPTION
 @PLAN_OPTION
@@ -370,14 +368,20 @@ def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
 
     if workers is not None and scheduler is not None:
         raise click.UsageError("give either --workers or --scheduler, not both")
+    for name in axes[::2]:
+        if name.startswith("-"):
+            raise click.UsageError(f"No such option: {name} (see anchorsim sweep --help)")
     if len(axes) % 2:
         raise ParameterError(
             f"sweep: expected pairs PARAM START:STOP:STEP, got {' '.join(axes)}")
     parsed = [parse_axis(axes[i], axes[i + 1]) for i in range(0, len(axes), 2)]
+    from .config import command_horizon
+
     run = _run_config(config)
     params, motion = run.params, _plan(plan_name, run)
+    horizon = command_horizon(run, duration=duration)
     with progress_bar("sweep", "point") as progress:
-        res = run_sweep(parsed, params, motion, out_dir=out_dir, dt=dt, duration=duration,
+        res = run_sweep(parsed, params, motion, out_dir=out_dir, dt=dt, duration=horizon,
                         workers=workers, scheduler=scheduler, progress=progress,
                         plots=not no_plots, requirements=requirements)
     bad = (~res.table["computed"].astype(bool)).sum()
@@ -415,6 +419,7 @@ def envelope(config: str | None, plan_name: str, slopes: str,
     """
 
 
+    from .config import command_horizon
     from .envelope import run_envelope
     from .sweeps import parse_axis
 
@@ -424,7 +429,8 @@ def envelope(config: str | None, plan_name: str, slopes: str,
     params, motion = run.params, _plan(plan_name, run)
     run_envelope(params, motion, requirements, parse_axis("slope_percent", slopes),
                  parse_axis("pretension_kN", pretensions), out_dir=out_dir, dt=dt,
-                 duration=duration, workers=workers, scheduler=scheduler,
+                 duration=command_horizon(run, duration=duration), workers=workers,
+                 scheduler=scheduler,
                  with_map=not no_map, plots=not no_plots, echo=click.echo)
 
 
@@ -494,12 +500,14 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point: run the command line and map errors to exit codes."""
     import signal
 
-    # SIGTERM unwinds like Ctrl-C: temporaries are removed, nothing half-written stays
-    # (exit 143 = 128 + SIGTERM). The command line may set process-wide handlers; the
-    # library never does.
+    # SIGTERM and SIGHUP unwind like Ctrl-C: temporaries are removed, nothing half-written
+    # stays (exit 143 = 128 + SIGTERM, 129 = 128 + SIGHUP). The command line may set
+    # process-wide handlers; the library never does.
     handlers = {}
     with contextlib.suppress(ValueError):  # not in the main thread: leave it
         handlers = {signal.SIGTERM: signal.signal(signal.SIGTERM, _terminate),
+                    # a closed terminal or ssh session: as TERM (exit 129)
+                    signal.SIGHUP: signal.signal(signal.SIGHUP, _terminate),
                     signal.SIGINT: signal.signal(signal.SIGINT, _interrupt)}
     try:
         return _run(argv)

@@ -12,10 +12,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from anchorsim.model.horizon import Horizon
 from anchorsim.model.judge import Requirements
-from anchorsim.model.parameters import ParameterSet, builtin_names, load_parameters
+from anchorsim.model.parameters import (
+    ParameterError,
+    ParameterSet,
+    builtin_names,
+    load_parameters,
+)
 from anchorsim.optimize.site import load_site
-from anchorsim.trajectories import MotionPlan
+from anchorsim.trajectories import MotionPlan, load_plan
 
 DEFAULT_PLAN = "paper"
 
@@ -29,21 +35,27 @@ class RunConfig:
     params : ParameterSet
     plan : MotionPlan | str
         The task's plan, or a built-in plan's name.
-    duration_s : float | None
-        The task's horizon (cycle plus settling time, as the optimiser judges it), or None
-        (the plan's own duration).
     requirements : Requirements
-        The file's ``[requirements]``, else the defaults.
-    cycles, pause_s : int or None, float or None
-        The task's ``cycles`` and ``pause_s`` (``simulate --cycles``), if it gives them.
+        The file's ``[requirements]`` (and its bases'), else the defaults.
+    horizon : model.horizon.Horizon
+        The task's (its cycle time, settling, cycles and pause), else the plan's own
+        duration: what every command judges (``command_horizon``).
     """
 
     params: ParameterSet
     plan: MotionPlan | str = DEFAULT_PLAN
-    duration_s: float | None = None
     requirements: Requirements = field(default_factory=Requirements)
-    cycles: int | None = None
-    pause_s: float | None = None
+    horizon: Horizon = field(default_factory=Horizon)
+    source: str | None = None  # the config file, to name in messages
+    has_task: bool = False
+
+    @property
+    def duration_s(self) -> float | None:
+        """The task's horizon [s] (None: no task, the plan's own duration)."""
+        if not self.has_task:
+            return None
+        return self.horizon.duration_s(self.plan if isinstance(self.plan, MotionPlan)
+                                       else load_plan(self.plan))
 
 
 def load_run_config(config: str | Path | None) -> RunConfig:
@@ -52,10 +64,44 @@ def load_run_config(config: str | Path | None) -> RunConfig:
     if not is_config_file(config):
         return RunConfig(load_parameters(config))
     site = load_site(Path(str(config)))
-    has_task = site.has_task
-    return RunConfig(site.params, site.baseline if has_task else DEFAULT_PLAN,
-                     site.cycle_time + site.settle_time if has_task else None,
-                     site.requirements, site.cycles, site.pause_s)
+    if not site.has_task:
+        return RunConfig(site.params, DEFAULT_PLAN, site.requirements, source=str(config))
+    return RunConfig(site.params, site.baseline, site.requirements, site.horizon,
+                     source=str(config), has_task=True)
+
+
+def command_horizon(run: RunConfig, *, duration: float | None = None,
+                    cycles: int | None = None, pause_s: float | None = None,
+                    back: MotionPlan | None = None) -> Horizon:
+    """The one horizon of every command (simulate, sweep, envelope; the optimiser reads
+    the site's ``Site.horizon``): the config's task, with the command line's options.
+
+    ``duration`` replaces the task's cycle and settling time (one operation that long);
+    ``cycles`` and ``pause_s`` replace the task's. A command line that contradicts the
+    file is refused, never half honoured: ``duration`` with cycles (the file's or the
+    command line's), a pause or a way back without cycles.
+    """
+    task = run.horizon
+    where = f" of {run.source}" if run.source else ""
+    if duration is not None:
+        if cycles is not None:
+            raise ParameterError("give --duration or --cycles, not both")
+        if task.cycles is not None:
+            raise ParameterError(
+                f"--duration {duration:g} s and the config's [task] cycles = {task.cycles}"
+                f"{where}: a duration is one operation; give --cycles N to change the count, "
+                "or drop cycles from the file")
+        if pause_s is not None or back is not None:
+            raise ParameterError("--pause-s and --return-plan go with cycles")
+        return Horizon(leg_s=duration)
+    count = task.cycles if cycles is None else cycles
+    if count is None:
+        if pause_s is not None or back is not None:
+            raise ParameterError("--pause-s and --return-plan go with cycles (--cycles N or "
+                                 "the config's [task] cycles)")
+        return task
+    return Horizon(task.leg_s, task.settle_s, count,
+                   task.pause_s if pause_s is None else pause_s, back)
 
 
 def is_config_file(config: str | Path | None) -> bool:
@@ -65,4 +111,4 @@ def is_config_file(config: str | Path | None) -> bool:
             and Path(str(config)).is_file())
 
 
-__all__ = ["RunConfig", "load_run_config"]
+__all__ = ["RunConfig", "command_horizon", "is_config_file", "load_run_config"]

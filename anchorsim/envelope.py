@@ -17,12 +17,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from anchorsim.model.horizon import Horizon, as_horizon
 from anchorsim.model.judge import Requirements
 from anchorsim.model.parameters import ParameterSet
 from anchorsim.model.simulation import DEFAULT_DT
 from anchorsim.report import format_envelope
 from anchorsim.trajectories import MotionPlan
 
+from .output import claims_output
 from .sweeps import SweepAxis, row_verdict, run_point, run_sweep
 
 
@@ -64,7 +66,7 @@ class SlopeLimit:
 
 
 def max_safe_slope(params: ParameterSet, plan: MotionPlan, req: Requirements, *,
-                   dt: float = DEFAULT_DT, duration: float | None = None, lo: float = 0.0,
+                   dt: float = DEFAULT_DT, duration: float | Horizon | None = None, lo: float = 0.0,
                    hi: float = 100.0, tol: float = 0.5, step: float = 5.0,
                    progress: Callable[[int], None] | None = None) -> SlopeLimit:
     """The safe slopes in [lo, hi] for one setup: the model on a scan every ``step`` %,
@@ -121,8 +123,8 @@ def max_safe_slope(params: ParameterSet, plan: MotionPlan, req: Requirements, *,
 
 def envelope_map(params: ParameterSet, plan: MotionPlan, req: Requirements,
                  slopes: SweepAxis, pretensions: SweepAxis, *, out_dir: Path | None,
-                 dt: float = DEFAULT_DT, duration: float | None = None, workers: int | None = None,
-                 scheduler: str | None = None,
+                 dt: float = DEFAULT_DT, duration: float | Horizon | None = None,
+                 workers: int | None = None, scheduler: str | None = None,
                  progress: Callable[[int, int], None] | None = None) -> pd.DataFrame:
     """Slope x pre-tension map; each point judged (``safe``, ``limiting``, ``failed``)."""
     res = run_sweep([slopes, pretensions], params, plan, out_dir=out_dir, dt=dt,
@@ -175,9 +177,10 @@ def boundary(table: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+@claims_output("envelope")
 def run_envelope(params: ParameterSet, plan: MotionPlan, req: Requirements,
                  slopes: SweepAxis, pretensions: SweepAxis, *, out_dir: Path,
-                 dt: float = DEFAULT_DT, duration: float | None = None,
+                 dt: float = DEFAULT_DT, duration: float | Horizon | None = None,
                  workers: int | None = None, scheduler: str | None = None,
                  with_map: bool = True, plots: bool = True,
                  echo: Callable[[str], None] = print) -> dict[str, Any]:
@@ -219,7 +222,8 @@ def run_envelope(params: ParameterSet, plan: MotionPlan, req: Requirements,
             write_envelope(tmp, table, req, params.name, plots=plots)
         write_json(tmp / "envelope.json", {
             **record, "provenance": provenance({"parameters": params.as_dict(),
-                                                "plan": plan.name, "time_step_s": dt})})
+                                                "plan": plan.name, "time_step_s": dt,
+                                                "horizon": as_horizon(duration).as_dict()})})
     echo(format_envelope(params, record))
     echo(f"wrote {out_dir}/")
     return record

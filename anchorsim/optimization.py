@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from anchorsim.model.judge import judge, moved_mm
-from anchorsim.model.simulation import DEFAULT_DT, SimulationResult, simulate, simulate_cycles
+from anchorsim.model.simulation import DEFAULT_DT, SimulationResult, simulate, simulate_over
 from anchorsim.model.statistics import PlotRows, RunStatistics, ground_slip
 from anchorsim.optimize import InfeasibleSiteError, Optimum, Site, optimize_site
 from anchorsim.optimize.evaluate import BETA_KN
@@ -17,7 +18,7 @@ from anchorsim.report import format_optimum
 from anchorsim.trajectories import LINKS, MotionPlan, dumps_plan, plan_to_dict, setpoints_frame
 
 from . import __version__
-from .output import atomic_output_dir, config_toml, provenance, write_json
+from .output import atomic_output_dir, claims_output, config_toml, provenance, write_json
 
 
 def site_inputs(site: Site) -> dict[str, Any]:
@@ -86,6 +87,7 @@ def optimize_and_check(site: Site, mode: str, *, max_iter: int = 30,
                        progress: Callable[[int, dict[str, float]], None] | None = None,
                        ) -> OptimizationResult:
     """Optimise and re-simulate the exported plan and the baseline at 0.1 ms."""
+    check_resimulation_memory(site)  # before the work, as the optimiser's own runs
     opt = optimize_site(site, mode, max_iter=max_iter, progress=progress)
     params = site.params.replace(source="optimum", pretension_kN=opt.candidate.pretension_kN)
     # Over the optimiser's horizon (the cycle time and the settling time after it, or the
@@ -101,24 +103,43 @@ def optimize_and_check(site: Site, mode: str, *, max_iter: int = 30,
 PLOT_ROWS = 100_000  # rows kept for the plots of a many-cycle check (up to twice this)
 
 
+def check_resimulation_memory(site: Site) -> None:
+    """Refuse a site whose one-operation check at 0.1 ms would not fit in memory (many
+    cycles are re-simulated in streamed segments)."""
+    from anchorsim.model.parameters import ParameterError
+    from anchorsim.model.simulation import compiled_integrator, memory_budget_bytes, step_bytes
+
+    if site.horizon.cycles is not None:
+        return
+    seconds = max(site.baseline.total_duration, site.cycle_time) + site.settle_time
+    n = round(seconds / DEFAULT_DT)
+    need, budget = n * step_bytes(*compiled_integrator()), memory_budget_bytes()
+    if need > budget:
+        raise ParameterError(
+            f"the optimum's check over {seconds:g} s at {DEFAULT_DT:g} s ({n} steps) takes "
+            f"about {need / 2**30:.3g} GiB in memory, over the {budget / 2**30:.3g} GiB limit "
+            "($ANCHORSIM_MEMORY_GB): give a shorter cycle or settling time")
+
+
 def resimulate(site: Site, params: Any, plan: MotionPlan
                ) -> tuple[SimulationResult, RunStatistics]:
     """``plan`` at 0.1 ms over the optimiser's horizon (``optimize.nlp.site_horizon``):
     the result (over many cycles every k-th step of it, streamed) and its statistics."""
     stats = RunStatistics(frames=False)
-    if site.cycles is None:
-        res = simulate(params, plan, dt=DEFAULT_DT,
-                       duration=max(plan.total_duration, site.cycle_time) + site.settle_time)
+    horizon = dataclasses.replace(site.horizon,
+                                  leg_s=max(plan.total_duration, site.cycle_time))
+    if horizon.cycles is None:
+        res = simulate(params, plan, dt=DEFAULT_DT, duration=horizon.duration_s(plan))
         stats.feed(res)
         return res, stats
     rows = PlotRows(PLOT_ROWS)
-    for piece in simulate_cycles(params, plan, site.cycles, pause_s=site.pause_s or 0.0,
-                                 dt=DEFAULT_DT):
+    for piece in simulate_over(params, plan, horizon, dt=DEFAULT_DT):
         stats.feed(piece.result)
         rows.add(piece.result)
     return rows.result()[0], stats
 
 
+@claims_output("optimize")
 def run_optimization(site: Site, mode: str, out_dir: Path, *, plots: bool = True,
                      max_iter: int = 30, echo: Callable[[str], None] = print) -> dict[str, Any]:
     """Optimise, re-simulate the exported plan at 0.1 ms, write the folder atomically."""
@@ -161,7 +182,7 @@ def run_optimization(site: Site, mode: str, out_dir: Path, *, plots: bool = True
             f"(pre-tension {record['pretension_kN']:.4g} kN, peak "
             f"{record['peak_rope_tension_kN']:.4g} kN over "
             + ("the cycle and settling time)" if site.cycles is None else
-               f"{site.cycles} cycles there and back)")))
+               f"{site.cycles} cycles there and back and the settling)")))
         setpoints_frame(opt.plan, 100.0).to_csv(tmp / "plan.csv", index=False,
                                                 float_format="%.10g")
         if plots:

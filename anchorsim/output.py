@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import fcntl
+import functools
+import hashlib
+import inspect
 import json
 import math
 import os
@@ -12,16 +16,20 @@ import shutil
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from . import __version__
 
+F = TypeVar("F", bound=Callable[..., Any])
 MARKER = ".anchorsim-result"  # in every result folder this writer makes
 # What a result folder of this tool holds (older ones have no marker yet).
 RESULT_PATTERNS = ("*.png", "*.json", "*.csv", "*.parquet", "config.toml", MARKER)
-STALE_S = 600.0  # a temporary of this tool older than this is left over from a killed run
+# Temporaries beside a result folder (short names: any --out name the system takes fits).
+TMP_PREFIX, OLD_PREFIX, LOCK_PREFIX = ".anchorsim-tmp-", ".anchorsim-old-", ".anchorsim-lock-"
+# An unlocked temporary younger than this may be one whose run is just starting.
+YOUNG_S = 60.0
 
 
 def _is_result_folder(out: Path) -> bool:
@@ -30,13 +38,92 @@ def _is_result_folder(out: Path) -> bool:
         e.is_file() and any(e.match(p) for p in RESULT_PATTERNS) for e in entries)
 
 
+def _try_lock(fd: int) -> bool:
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return False
+    return True
+
+
+def _locked_dir(path: Path) -> int:
+    """An open descriptor of the folder ``path`` holding its lock: while this process
+    lives, no other run takes the folder for a leftover."""
+    fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY)
+    fcntl.flock(fd, fcntl.LOCK_EX)
+    return fd
+
+
 def _sweep_stale_temporaries(out: Path) -> None:
-    """Remove this tool's temporaries beside ``out`` that a killed run left behind."""
+    """Remove this tool's temporaries beside ``out`` that a killed run left behind: those
+    whose run no longer holds their lock (a lock dies with its process, however it
+    ended), never a live run's however long it has been running."""
     now = time.time()
-    for d in (*out.parent.glob(f".{out.name}.tmp-*"), *out.parent.glob(f".{out.name}.old-*")):
+    legacy = (f".{out.name}.tmp-*", f".{out.name}.old-*")  # names of earlier versions
+    for pattern in (f"{TMP_PREFIX}*", f"{OLD_PREFIX}*", *legacy):
+        for d in out.parent.glob(pattern):
+            with contextlib.suppress(OSError):
+                if not d.is_dir() or d.is_symlink() or now - d.stat().st_mtime < YOUNG_S:
+                    continue
+                fd = os.open(d, os.O_RDONLY | os.O_DIRECTORY)
+                try:
+                    if _try_lock(fd):
+                        shutil.rmtree(d, ignore_errors=True)
+                finally:
+                    os.close(fd)
+
+
+_HELD: dict[Path, list[int]] = {}  # folder claims of this process: [descriptor, depth]
+
+
+def _lock_path(out: Path) -> Path:
+    digest = hashlib.sha256(out.name.encode("utf-8", "surrogateescape")).hexdigest()[:16]
+    return out.parent / f"{LOCK_PREFIX}{digest}"
+
+
+@contextlib.contextmanager
+def claim_output_dir(out: str | Path, kind: str | None = None, in_place: bool = False
+                     ) -> Iterator[Path]:
+    """Check ``--out`` (``check_output_dir``) and hold it for this run: a second command
+    writing into the same folder at the same time is refused (``OutputFolderError``, exit
+    2) instead of mixing its files with this one's. Re-entrant within a process; the lock
+    dies with the process, however it ends."""
+    from .errors import OutputFolderError
+
+    out = Path(out)
+    check_output_dir(out, kind, in_place)
+    key = out.absolute()
+    if key in _HELD:
+        _HELD[key][1] += 1
+        try:
+            yield out
+        finally:
+            _HELD[key][1] -= 1
+        return
+    out.absolute().parent.mkdir(parents=True, exist_ok=True)
+    lock = _lock_path(out.absolute())
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o600)
+        if not _try_lock(fd):
+            os.close(fd)
+            raise OutputFolderError(
+                f"--out {out}: another anchorsim run is writing this folder now; wait for "
+                "it to finish or choose another folder")
+        try:  # the file we locked is still the lock (not one a finishing run removed)
+            same = os.fstat(fd).st_ino == os.stat(lock).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    _HELD[key] = [fd, 1]
+    try:
+        yield out
+    finally:
+        del _HELD[key]
         with contextlib.suppress(OSError):
-            if d.is_dir() and now - d.stat().st_mtime > STALE_S:
-                shutil.rmtree(d, ignore_errors=True)
+            lock.unlink()
+        os.close(fd)
 
 
 # Which command made a result folder: the marker says (line "command: ..."), or for an
@@ -55,10 +142,13 @@ def result_kind(out: Path) -> str | None:
     return next((k for k, f in _KIND_FILES if (out / f).exists()), None)
 
 
-def check_output_dir(out: str | Path, kind: str | None = None) -> None:
+def check_output_dir(out: str | Path, kind: str | None = None, in_place: bool = False
+                     ) -> None:
     """Refuse an --out this tool must not replace: a file, a folder holding anything but
     one of its results, or (given ``kind``, the command about to write) another
-    command's result. Commands call it before they compute."""
+    command's result, or one the publish could not replace (the working folder, a mount
+    point, a write-protected folder; ``in_place``: a sweep's folder, filled where it is,
+    need only be writable). Commands call it before they compute."""
     from .errors import OutputFolderError
 
     out = Path(out)
@@ -72,6 +162,29 @@ def check_output_dir(out: str | Path, kind: str | None = None) -> None:
     if not os.access(parent, os.W_OK | os.X_OK):
         raise OutputFolderError(f"--out {out}: cannot write in {parent} (permission denied); "
                                 "choose a folder you can write")
+    with contextlib.suppress(OSError, ValueError):
+        most = os.pathconf(parent, "PC_NAME_MAX")
+        if len(out.absolute().name.encode("utf-8", "surrogateescape")) > most:
+            raise OutputFolderError(f"--out {out}: the folder's name is longer than the "
+                                    f"{most} bytes {parent} allows")
+    # What the publish needs, checked before the work: a result folder is replaced by
+    # renaming, which the folder one works in, a mount point or a protected folder refuse.
+    if out.is_dir() and in_place:
+        if not os.access(out, os.W_OK | os.X_OK):
+            raise OutputFolderError(f"--out {out} is write-protected; choose another folder")
+    elif out.is_dir():
+        here = Path.cwd().resolve()
+        if out.resolve() == here or out.resolve() in here.parents:
+            raise OutputFolderError(
+                f"--out {out} is the folder you are working in (or holds it): a result "
+                "folder is replaced as a whole; name a folder inside it, e.g. --out "
+                f"{Path(out, 'result')}")
+        if os.path.ismount(out):
+            raise OutputFolderError(f"--out {out} is a mount point: a result folder is "
+                                    "replaced as a whole; name a folder inside it")
+        if not os.access(out, os.W_OK | os.X_OK):
+            raise OutputFolderError(f"--out {out} is write-protected: the earlier result "
+                                    "there cannot be replaced; choose another folder")
     if out.is_dir() and not _is_result_folder(out):
         foreign = sorted(e.name for e in out.iterdir())[:3]
         raise OutputFolderError(
@@ -84,38 +197,88 @@ def check_output_dir(out: str | Path, kind: str | None = None) -> None:
             "replace it: choose another folder (or delete that one first)")
 
 
+def claims_output(kind: str | None, in_place: bool = False) -> Callable[[F], F]:
+    """Decorate a command's work so that it holds its ``out_dir`` argument
+    (``claim_output_dir``) from its first check to its publish (``out_dir=None``: no
+    folder, nothing held)."""
+
+    def decorate(f: F) -> F:
+        signature = inspect.signature(f)
+
+        @functools.wraps(f)
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            out = signature.bind(*args, **kwargs).arguments.get("out_dir")
+            with (claim_output_dir(out, kind, in_place) if out is not None
+                  else contextlib.nullcontext()):
+                return f(*args, **kwargs)
+
+        return wrapper  # type: ignore[return-value]
+
+    return decorate
+
+
 @contextlib.contextmanager
 def atomic_output_dir(out: str | Path, kind: str | None = None) -> Iterator[Path]:
     """Yield a temporary folder beside ``out``; on success it becomes ``out``.
 
     Afterwards ``out`` holds exactly this run's files: an earlier result there is replaced
-    as a whole (two renames), never mixed with the new one. On any exception (Ctrl-C and
-    SIGTERM included, see ``cli.main``) the temporary folder is removed and ``out`` is left
-    as it was. A folder holding anything but a result of this tool is refused
+    as a whole (two renames), never mixed with the new one. On any exception (Ctrl-C,
+    SIGTERM and SIGHUP included, see ``cli.main``), and when the publish itself fails, the
+    temporary folder is removed and ``out`` is left as it was. A folder holding anything
+    but a result of this tool, or one another run is writing, is refused
     (``OutputFolderError``) before anything is computed into it.
     """
     out = Path(out)
-    check_output_dir(out, kind)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    _sweep_stale_temporaries(out)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    tmp.chmod(0o777 & ~umask)  # mkdtemp makes it private; the result folder should not be
-    try:
-        yield tmp
-        (tmp / MARKER).write_text(f"anchorsim {__version__}\n"
-                                  + (f"command: {kind}\n" if kind else ""))
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    with claim_output_dir(out, kind):
+        out.parent.mkdir(parents=True, exist_ok=True)
+        _sweep_stale_temporaries(out)
+        tmp = Path(tempfile.mkdtemp(prefix=TMP_PREFIX, dir=out.parent))
+        fd = _locked_dir(tmp)
+        try:
+            umask = os.umask(0)
+            os.umask(umask)
+            tmp.chmod(0o777 & ~umask)  # mkdtemp makes it private; a result should not be
+            yield tmp
+            (tmp / MARKER).write_text(f"anchorsim {__version__}\n"
+                                      + (f"command: {kind}\n" if kind else ""))
+            _publish(tmp, out)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        finally:
+            os.close(fd)
+
+
+def _publish(tmp: Path, out: Path) -> None:
+    """``tmp`` becomes ``out`` (an earlier result there replaced as a whole); on failure
+    everything is as before and nothing of this tool's is left behind."""
+    from .errors import OutputFolderError
+
     if not out.exists():
-        os.replace(tmp, out)
+        try:
+            os.replace(tmp, out)
+        except OSError as exc:
+            raise OutputFolderError(f"--out {out}: cannot publish the result there "
+                                    f"({exc.strerror})") from None
         return
-    old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
-    os.replace(out, old / "result")
-    os.replace(tmp, out)
-    shutil.rmtree(old, ignore_errors=True)
+    old = Path(tempfile.mkdtemp(prefix=OLD_PREFIX, dir=out.parent))
+    fd = _locked_dir(old)
+    try:
+        try:
+            os.replace(out, old / "result")
+        except OSError as exc:
+            raise OutputFolderError(f"--out {out}: cannot replace the earlier result there "
+                                    f"({exc.strerror}); it is left as it was") from None
+        try:
+            os.replace(tmp, out)
+        except OSError as exc:
+            os.replace(old / "result", out)  # the earlier result back
+            raise OutputFolderError(f"--out {out}: cannot publish the result there "
+                                    f"({exc.strerror}); the earlier result is left as it "
+                                    "was") from None
+    finally:
+        shutil.rmtree(old, ignore_errors=True)
+        os.close(fd)
 
 
 @contextlib.contextmanager
@@ -153,10 +316,15 @@ def strict_json(data: Any) -> Any:
     return data
 
 
+def json_text(data: Any) -> str:
+    """Indented, newline-terminated, strict JSON (non-finite numbers -> null)."""
+    return json.dumps(strict_json(data), indent=2, default=json_default,
+                      allow_nan=False) + "\n"
+
+
 def write_json(path: Path, data: Any) -> None:
-    """An indented, newline-terminated, strict JSON result file (non-finite -> null)."""
-    path.write_text(json.dumps(strict_json(data), indent=2, default=json_default,
-                               allow_nan=False) + "\n", encoding="utf-8")
+    """A strict JSON result file (``json_text``)."""
+    path.write_text(json_text(data), encoding="utf-8")
 
 
 def provenance(inputs: dict[str, Any]) -> dict[str, Any]:

@@ -40,7 +40,7 @@ def _curves(df, x: str, res: SweepResult) -> Figure:
     a1.plot(xs, df["rope_tension_mean_kN"], "s-", label="mean")
     a1.plot(xs, df["rope_tension_range_kN"], "^-", label="oscillation range (eqn. 16)")
     for k in res.knees:
-        if np.isfinite(k["knee_slope_percent"]) and x == "slope_percent":
+        if k["knee_slope_percent"] is not None and x == "slope_percent":
             a1.axvline(k["knee_slope_percent"], color="0.5", ls=":",
                        label=f"knee {k['knee_slope_percent']:.1f} %")
     a1.set_xlabel(x)

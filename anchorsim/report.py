@@ -228,7 +228,7 @@ def format_sweep(table: pd.DataFrame, knees: list[dict[str, float]]) -> str:
     lines = [table.drop(columns=["elapsed_s"]).to_string(index=False,
                                                          float_format=lambda v: f"{v:.3g}")]
     for k in knees:
-        others = ", ".join(f"{n} = {v:g}" for n, v in k.items() if n != "knee_slope_percent")
-        lines.append(f"knee: the rope holds the machine above {k['knee_slope_percent']:.1f} % "
-                     f"slope{' (' + others + ')' if others else ''}")
+        others = ", ".join(f"{n} = {v:g}" for n, v in k.items()
+                           if n not in ("knee_slope_percent", "knee"))
+        lines.append(f"knee: {k['knee']}{' (' + others + ')' if others else ''}")
     return "\n".join(lines)

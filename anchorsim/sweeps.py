@@ -24,10 +24,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from anchorsim.model.horizon import Horizon, as_horizon
 from anchorsim.model.judge import Requirements, Verdict, judge
 from anchorsim.model.parameters import DEFINITION_BY_KEY, ParameterError, ParameterSet, _known
 from anchorsim.model.simulation import DEFAULT_DT
 from anchorsim.trajectories import MotionPlan, plan_to_dict
+
+from .output import claims_output, json_text
 
 METRICS: tuple[str, ...] = (
     "rope_tension_min_kN", "rope_tension_max_kN", "rope_tension_mean_kN",
@@ -74,13 +77,27 @@ def parse_axis(name: str, spec: str) -> SweepAxis:
         if not all(math.isfinite(v) for v in nums) or step <= 0 or stop < start:
             raise ParameterError(
                 f"sweep {name}: need finite START <= STOP and STEP > 0, got '{spec}'")
-        n = math.floor((stop - start) / step + 1e-9) + 1
-        if n > MAX_POINTS:
-            raise ParameterError(f"sweep {name}: {n} values is more than {MAX_POINTS}")
+        ratio = (stop - start) / step
+        if not math.isfinite(ratio) or ratio + 1 > MAX_POINTS:
+            raise ParameterError(f"sweep {name}: '{spec}' is {ratio + 1:.3g} values, more "
+                                 f"than {MAX_POINTS}")
+        n = math.floor(ratio + 1e-9) + 1
         values = tuple(float(np.round(start + i * step, 12)) for i in range(n))
     else:
         raise ParameterError(f"sweep {name}: '{spec}' is not START:STOP:STEP or a number")
+    outside = [v for v in values if not _admissible(d, v)]
+    if outside:
+        lo = "(" if d.low_open else "["
+        hi = f"{d.high:g}]" if math.isfinite(d.high) else "inf)"
+        raise ParameterError(
+            f"sweep {name}: {', '.join(f'{v:g}' for v in outside[:3])}"
+            f"{', ...' if len(outside) > 3 else ''} {d.unit} outside the admissible range "
+            f"{lo}{d.low:g}, {hi} ({d.description})")
     return SweepAxis(name, values)
+
+
+def _admissible(d: Any, v: float) -> bool:
+    return (v > d.low if d.low_open else v >= d.low) and v <= d.high
 
 
 def sweep_points(axes: Iterable[SweepAxis]) -> list[dict[str, float]]:
@@ -97,17 +114,22 @@ def sweep_points(axes: Iterable[SweepAxis]) -> list[dict[str, float]]:
 
 
 def run_point(params: ParameterSet, plan: MotionPlan, overrides: dict[str, float],
-              dt: float, duration: float | None) -> dict[str, Any]:
-    """Simulate one point; returns its row (inputs, metrics, ``computed`` and ``error``: the
-    exception's type and message when it could not be computed). Never raises."""
-    from anchorsim.model.simulation import simulate
+              dt: float, duration: float | Horizon | None) -> dict[str, Any]:
+    """Simulate one point over ``duration`` (a ``Horizon``, the command's: the same run
+    ``simulate`` judges; a number: one operation that long; None: the plan's); returns its
+    row (inputs, metrics, ``computed`` and ``error``: the exception's type and message
+    when it could not be computed). Never raises."""
+    from anchorsim.model.simulation import simulate_over
+    from anchorsim.model.statistics import RunStatistics
 
     t0 = time.perf_counter()
     row: dict[str, Any] = dict(overrides)
     try:
-        res = simulate(params.replace(source="sweep", **overrides), plan, dt=dt,
-                       duration=duration)
-        row.update(res.key_figures())
+        stats = RunStatistics(frames=False)
+        for piece in simulate_over(params.replace(source="sweep", **overrides), plan,
+                                   as_horizon(duration), dt=dt):
+            stats.feed(piece.result)
+        row.update(stats.key_figures())
         row["computed"], row["error"] = True, ""
     except Exception as exc:  # a failed point is recorded, the sweep goes on
         row.update(dict.fromkeys(METRICS, float("nan")))
@@ -147,9 +169,11 @@ def _key(point: dict[str, float], names: list[str]) -> tuple[float, ...]:
 
 
 def _definition(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan, dt: float,
-                duration: float | None) -> dict[str, Any]:
+                duration: float | Horizon | None) -> dict[str, Any]:
+    horizon = as_horizon(duration)
     base = {"axes": {a.name: list(a.values) for a in axes}, "parameters": dict(params.values),
-            "plan": plan_to_dict(plan), "time_step_s": dt, "duration_s": duration}
+            "plan": plan_to_dict(plan), "time_step_s": dt,
+            "duration_s": horizon.duration_s(plan), "horizon": horizon.as_dict()}
     digest = hashlib.sha256(json.dumps(base, sort_keys=True).encode()).hexdigest()[:16]
     return {**base, "parameter_set": params.name, "fingerprint": digest}
 
@@ -185,8 +209,10 @@ class SweepResult:
         return plot_sweep(self)
 
 
+@claims_output(None, in_place=True)
 def run_sweep(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan, *,
-              out_dir: Path | None, dt: float = DEFAULT_DT, duration: float | None = None,
+              out_dir: Path | None, dt: float = DEFAULT_DT,
+              duration: float | Horizon | None = None,
               workers: int | None = None, scheduler: str | None = None,
               progress: Callable[[int, int], None] | None = None,
               plots: bool = True, requirements: Requirements | None = None) -> SweepResult:
@@ -206,16 +232,21 @@ def run_sweep(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan, *,
         meta = out_dir / "sweep.json"
         csv_path = out_dir / "sweep.csv"
         if meta.exists() and csv_path.exists():
-            rows = _resumable_rows(out_dir, meta, csv_path, definition, names, columns)
-            done = {_key(r, names) for r in rows}
+            grid = {_key(p, names) for p in points}
+            rows = []
+            for r in _resumable_rows(out_dir, meta, csv_path, definition, names, columns):
+                key = _key(r, names)
+                if key in grid and key not in done:  # a hand-edited table: no duplicate,
+                    done.add(key)                    # no point off the sweep's grid
+                    rows.append(r)
             # Rewrite the file with the rows kept: a torn last line must not swallow the
             # next row appended to it.
             _atomic_write(csv_path, pd.DataFrame(rows, columns=columns).to_csv(index=False))
         else:
             from .output import provenance
 
-            _atomic_write(meta, json.dumps({**definition, "provenance": provenance(
-                {"sweep": definition["axes"]})}, indent=2, default=str) + "\n")
+            _atomic_write(meta, json_text({**definition, "provenance": provenance(
+                {"sweep": definition["axes"]})}))
             with csv_path.open("w", newline="") as fh:
                 csv.writer(fh).writerow(columns)
     todo = [p for p in points if _key(p, names) not in done]
@@ -250,7 +281,7 @@ def run_sweep(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan, *,
     if out_dir is not None:
         _atomic_write(out_dir / "sweep.csv", table.to_csv(index=False))
         if knees:
-            _atomic_write(out_dir / "knee.json", json.dumps(knees, indent=2) + "\n")
+            _atomic_write(out_dir / "knee.json", json_text(knees))
         if plots:
             fig = result.plot()
             tmp = out_dir / ".sweep.png.tmp.png"
@@ -284,10 +315,26 @@ def _resumable_rows(out_dir: Path, meta: Path, csv_path: Path, definition: dict[
         raise ParameterError(f"{csv_path} lacks the columns {', '.join(missing)}; "
                              f"{what_to_do}")
     rows = [r for r in prev.to_dict("records") if _valid_row(r, names)]
-    for r in rows:  # as a fresh row has them (CSV reads an empty error as NaN)
-        r["computed"] = _computed(r)
+    for r in rows:  # as a fresh row has them (CSV reads an empty error as NaN, and one
+        r["computed"] = _computed(r)  # hand-edited cell turns a column into text)
         r["error"] = "" if r["computed"] else str(r["error"])
+        for n in names:
+            r[n] = float(r[n])
+        for m in METRICS:
+            r[m] = _as_value(r.get(m))
     return rows
+
+
+def _as_value(v: Any) -> Any:
+    """A metric read back from sweep.csv as a fresh row holds it: a bool or a float."""
+    if isinstance(v, bool | np.bool_):
+        return bool(v)
+    if isinstance(v, str) and v.strip().lower() in ("true", "false"):
+        return v.strip().lower() == "true"
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return float("nan")
 
 
 SWEEP_FILES = ("sweep.csv", "sweep.json", "sweep.png", "knee.json")
@@ -299,7 +346,7 @@ def _check_sweep_folder(out: Path) -> None:
     from .errors import OutputFolderError
     from .output import check_output_dir
 
-    check_output_dir(out)  # a file, a path under a file, an unwritable parent
+    check_output_dir(out, in_place=True)  # a file, a path under a file, unwritable
     if out.is_dir():
         other = sorted(e.name for e in out.iterdir()
                        if e.name not in SWEEP_FILES and not e.name.startswith(".sweep"))
@@ -334,7 +381,8 @@ def _is_number(v: Any) -> bool:
 
 
 def _run_dask(todo: list[dict[str, float]], params: ParameterSet, plan: MotionPlan,
-              dt: float, duration: float | None, workers: int | None, scheduler: str | None,
+              dt: float, duration: float | Horizon | None, workers: int | None,
+              scheduler: str | None,
               record: Callable[[dict[str, Any]], None]) -> None:
     import logging
 
@@ -382,8 +430,20 @@ def _knees(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan) -> lis
             k = knee_slope(model, params.replace(source="sweep", **c), u0)
         except Exception:  # reported as unknown, the sweep itself stands
             k = float("nan")
-        out.append({**c, "knee_slope_percent": k})
+        out.append({**c, "knee_slope_percent": k if math.isfinite(k) else None,
+                    "knee": knee_words(k)})
     return out
+
+
+def knee_words(knee_percent: float) -> str:
+    """What a knee slope says, in words (``inf``: friction holds the machine at its
+    pre-tension on every slope of the model's range; ``nan``: the statics failed)."""
+    if math.isnan(knee_percent):
+        return "unknown: the static equilibrium was not found"
+    if math.isinf(knee_percent):
+        return ("no knee up to 100 % slope: the wheels' friction alone holds the machine "
+                "at this pre-tension on every slope")
+    return f"the rope holds the machine above {knee_percent:.1f} % slope"
 
 
 def _atomic_write(path: Path, text: str) -> None:

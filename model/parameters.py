@@ -167,7 +167,7 @@ DEFINITIONS: tuple[ParameterDef, ...] = (
     _d("winch_max_line_speed_in_m_s", "winch", "m/s", 1.0, 0, INF, False, "fastest the constant-pull drum hauls rope in (0 with a locked drum)"),
     _d("winch_time_constant_s", "winch", "s", 1.0, 0, INF, True, "time constant tau of the pull loop: line speed = (pull - set-point, less the deadband) / (c_r tau), c_r = E_r f_r / L_r; the closed loop's on a rigid anchor and machine"),
     _d("winch_deadband_kN", "winch", "kN", 1e3, 0, INF, False, "the constant-pull drum stands still while the pull is within this of the set-point"),
-    _d("winch_rated_pull_kN", "winch", "kN", 1e3, 0, INF, True, "largest pull the winch's motor holds: a constant-pull set-point plus its deadband may not exceed it", in_model=False),
+    _d("winch_rated_pull_kN", "winch", "kN", 1e3, 0, INF, True, "largest pull the winch's motor holds: the pre-tension may not exceed it, nor a constant-pull set-point plus its deadband", in_model=False),
     _d("winch_brake_force_kN", "winch", "kN", 1e3, 0, INF, True, "rope pull above which the drum slips on its brake (either mode); the pre-tension must stay below it"),
     # anchor tree
     _d("anchor_tree_height_m", "anchor", "m", 1.0, 0, INF, True, "anchor tree height H_at"),
@@ -311,6 +311,11 @@ def _check_consistency(v: Mapping[str, float], where: str) -> None:
             f"{where}: 'pretension_kN' = {v['pretension_kN']:g} kN must be below the winch "
             f"brake's holding force 'winch_brake_force_kN' = {v['winch_brake_force_kN']:g} kN "
             "(the drum would slip at once)")
+    if _above(v["pretension_kN"], v["winch_rated_pull_kN"]):
+        raise ParameterError(
+            f"{where}: 'pretension_kN' = {v['pretension_kN']:g} kN is above what the winch "
+            f"pulls, 'winch_rated_pull_kN' = {v['winch_rated_pull_kN']:g} kN (the winch "
+            "pre-tensions the rope by pulling it)")
     if v["winch_mode"] == "constant-pull":
         _check_constant_pull(v, where)
     fixed = (v["manipulator_mass_kg"] + v["head_mass_kg"] + 6 * v["wheel_mass_kg"]
@@ -326,16 +331,27 @@ def _check_consistency(v: Mapping[str, float], where: str) -> None:
                                  f"'anchor_tree_height_m' = {v['anchor_tree_height_m']:g} m")
 
 
+def _above(a: float, b: float) -> bool:
+    """``a > b`` beyond rounding (40.1 + 2.2 is not above 42.3)."""
+    return a > b + 1e-9 * max(1.0, abs(b))
+
+
 def _check_constant_pull(v: Mapping[str, Any], where: str) -> None:
     """A set-point band the drum can work in: above a slack rope, within what the motor
     pulls and below what the brake holds."""
     s, band = v["pretension_kN"], v["winch_deadband_kN"]
+    if v["winch_max_line_speed_out_m_s"] == 0 and v["winch_max_line_speed_in_m_s"] == 0:
+        raise ParameterError(
+            f"{where}: a constant-pull drum with both line-speed limits 0 "
+            "('winch_max_line_speed_out_m_s', 'winch_max_line_speed_in_m_s') can neither pay "
+            "out nor haul in: that is a locked drum; set winch_mode = 'locked', or give the "
+            "drum a line speed > 0")
     if band >= s:
         raise ParameterError(
             f"{where}: the constant-pull deadband 'winch_deadband_kN' = {band:g} kN must be "
             f"below the set-point 'pretension_kN' = {s:g} kN (else the drum never hauls in, "
             "not even a slack rope)")
-    if s + band > v["winch_rated_pull_kN"]:
+    if _above(s + band, v["winch_rated_pull_kN"]):
         raise ParameterError(
             f"{where}: the constant-pull set-point and its deadband, 'pretension_kN' + "
             f"'winch_deadband_kN' = {s + band:g} kN, are above what the winch's motor pulls, "
@@ -410,6 +426,12 @@ def load_parameters(config: str | Path | None = None, _seen: tuple[Path, ...] = 
     """
     if config is None:
         return builtin("paper")
+    if isinstance(config, Mapping):  # the Python API: a parsed config, as a TOML file's
+        return parameters_from_mapping(config, source="mapping")
+    if not isinstance(config, str | Path):
+        raise ParameterError(f"a config is a built-in set's name ({', '.join(builtin_names())}"
+                             f"), a TOML file's path or a mapping, got "
+                             f"{type(config).__name__} {config!r}")
     if str(config) in builtin_names():
         return builtin(str(config))
     path = Path(config)

@@ -19,11 +19,11 @@ from anchorsim.trajectories import (
     check_within,
     crane_limits,
     load_plan,
-    mirrored,
 )
 
 from .coordinates import COORDINATES, INDEX
 from .harvester import HarvesterModel, build_model
+from .horizon import Horizon
 from .integrate import DivergenceError, Integrator, build_integrator, integrate
 from .modes import ModalAnalysis, parked_modes
 from .parameters import ParameterError, ParameterSet, load_parameters
@@ -299,6 +299,9 @@ def memory_budget_bytes() -> int:
     return int(min(total / 2, 2 * 2**30))
 
 
+MAX_STEPS = 10**9  # steps of one run (28 hours at the paper's 0.1 ms)
+
+
 def steps_of(plan: MotionPlan, dt: float, duration: float | None) -> int:
     """Steps of a run of ``duration`` (None: the plan's) at ``dt``, both checked."""
     if not (_real(dt) and dt > 0):
@@ -307,7 +310,19 @@ def steps_of(plan: MotionPlan, dt: float, duration: float | None) -> int:
     if not (_real(duration) and duration > 0):
         raise ParameterError(
             f"duration must be a positive number of seconds, got {duration!r}")
-    return max(1, round(duration / dt))
+    return step_count(duration, dt)
+
+
+def step_count(seconds: float, dt: float, what: str = "a run") -> int:
+    """``seconds / dt`` steps (at least one), refused above ``MAX_STEPS`` (an overflowing
+    duration, pause or step is bad input, not an internal error)."""
+    n = float(seconds) / float(dt)
+    if not math.isfinite(n) or n > MAX_STEPS:
+        raise ParameterError(
+            f"{what} of {float(seconds):g} s at a step of {float(dt):g} s is "
+            f"{n:.3g} steps, more than the {MAX_STEPS:.0e} one run may take; give a shorter "
+            "duration or pause, or a larger step")
+    return max(1, round(n))
 
 
 def _real(v: object) -> bool:
@@ -320,6 +335,8 @@ def _prepare(params: ParameterSet | str | None, plan: MotionPlan | str | None, d
              duration: float | None, compile: bool) -> _Run:
     params = params if isinstance(params, ParameterSet) else load_parameters(params)
     plan = plan if isinstance(plan, MotionPlan) else load_plan(plan or "paper")
+    if _real(dt):
+        dt = float(dt)  # a NumPy scalar (float32) is a number; CasADi takes a double
     check_within(plan, crane_limits(params.values), f"plan '{plan.name}' on '{params.name}'")
     n_steps = steps_of(plan, dt, duration)
     model, integ = compiled_integrator(compile)
@@ -465,60 +482,98 @@ def simulate_cycles(
     segment_steps: int = 50_000,
     progress: Callable[[int, int], None] | None = None,
     compile: bool = True,
+    leg_s: float | None = None,
+    settle_s: float = 0.0,
 ) -> CycleRun:
     """``cycles`` crane cycles, state carried over: each the plan ("there", e.g. from the
-    cutting to the stacking site) over its total duration and the way back (``back``,
-    default ``trajectories.mirrored(plan)``, the plan played backwards) over its own, each
-    leg followed by ``pause_s`` more at rest (default 0). In segments as
-    ``simulate_segments``; stops where the machine tips over.
+    cutting to the stacking site) and the way back (``back``, default
+    ``trajectories.mirrored``, the plan played backwards), each leg lasting ``leg_s``
+    (default: its plan's own duration) and ``pause_s`` more at rest (default 0); after the
+    last leg ``settle_s`` at rest. In segments as ``simulate_segments``; stops where the
+    machine tips over.
     """
-    legs, lengths, run, pause = _cycle_legs(params, plan, cycles, pause_s, back, dt, compile)
-    return CycleRun(run, legs, lengths, cycles, pause, segment_steps, progress)
+    horizon = Horizon(leg_s, settle_s, cycles, 0.0 if pause_s is None else pause_s, back)
+    return simulate_over(params, plan, horizon, dt=dt, segment_steps=segment_steps,
+                         progress=progress, compile=compile)
 
 
-def _cycle_legs(params, plan, cycles, pause_s, back, dt, compile):
-    """Validate a many-cycle run (before any work) and lay out its legs."""
-    if isinstance(cycles, bool) or not isinstance(cycles, int) or cycles < 1:
-        raise ParameterError(f"cycles must be a whole number >= 1, got {cycles!r}")
+def simulate_over(
+    params: ParameterSet | str | None,
+    plan: MotionPlan | str | None,
+    horizon: Horizon,
+    *,
+    dt: float = DEFAULT_DT,
+    segment_steps: int = 50_000,
+    progress: Callable[[int, int], None] | None = None,
+    compile: bool = True,
+) -> CycleRun:
+    """The run every command judges: ``plan`` over ``horizon`` (one operation, or many
+    cycles, and the settling after the last leg), validated before any work; iterate it
+    for its pieces (``CycleSegment``: cycle, leg and the segment's result)."""
+    if not isinstance(horizon, Horizon):
+        raise ParameterError(f"horizon must be a model.horizon.Horizon, got {horizon!r}")
+    if horizon.cycles is None:
+        loaded = plan if isinstance(plan, MotionPlan) else load_plan(plan or "paper")
+        run = _prepare(params, loaded, dt, horizon.duration_s(loaded), compile)
+        return CycleRun(run, [("there", run.plan)], [run.n_steps], 1, 0.0, segment_steps,
+                        progress, one_leg=True)
     run = _prepare(params, plan, dt, None, compile)
-    there = run.plan
-    back = mirrored(there) if back is None else back
+    there, back = horizon.legs(run.plan)
     check_within(back, crane_limits(run.params.values), f"return plan '{back.name}'")
     for name in there.links:
         if abs(back.links[name].start - there.links[name].end) > 1e-9 or abs(
                 back.links[name].end - there.links[name].start) > 1e-9:
             raise PlanError(f"return plan '{back.name}': link '{name}' must go from the "
                             "plan's end pose back to its start pose")
-    pause = 0.0 if pause_s is None else pause_s
-    if not (_real(pause) and pause >= 0):
-        raise ParameterError(f"pause must be a number of seconds >= 0, got {pause_s!r}")
     legs = [("there", there), ("back", back)]
     for _, p in legs:
         if p.total_duration < p.moves_end_time:
             raise PlanError(f"plan '{p.name}': its duration {p.total_duration:g} s ends before "
                             f"its moves do ({p.moves_end_time:g} s)")
-    lengths = [max(1, round((p.total_duration + pause) / run.dt)) for _, p in legs]
-    return legs, lengths, run, float(pause)
+    lengths = [step_count(p.total_duration + horizon.pause_s, run.dt, "a leg")
+               for _, p in legs]
+    step_count(horizon.duration_s(there), run.dt, f"{horizon.cycles} cycles")
+    return CycleRun(run, legs, lengths, horizon.cycles, float(horizon.pause_s), segment_steps,
+                    progress, settle_steps=round(horizon.settle_s / run.dt))
 
 
 class CycleRun:
-    """The pieces of a many-cycle run (``simulate_cycles``), iterated once; it knows its
-    pause after each leg [s] and its steps in all before the work."""
+    """The pieces of a run over a horizon (``simulate_over``, ``simulate_cycles``),
+    iterated once; it knows its pause after each leg [s] and its steps in all before the
+    work."""
 
     def __init__(self, run: _Run, legs: list, lengths: list[int], cycles: int,
                  pause_s: float, segment_steps: int,
-                 progress: Callable[[int, int], None] | None) -> None:
+                 progress: Callable[[int, int], None] | None, settle_steps: int = 0,
+                 one_leg: bool = False) -> None:
         self._run, self._legs, self._lengths = run, legs, lengths
         self.cycles, self.pause_s = cycles, pause_s
-        self.total_steps = cycles * sum(lengths)
+        self._settle = settle_steps
+        self.total_steps = cycles * sum(lengths) + settle_steps
         self._segment_steps, self._progress = segment_steps, progress
+        self._one_leg = one_leg
+
+    @property
+    def params(self) -> ParameterSet:
+        return self._run.params
+
+    @property
+    def plan(self) -> MotionPlan:
+        return self._run.plan
 
     def __iter__(self) -> Iterator[CycleSegment]:
         run, total, progress = self._run, self.total_steps, self._progress
         report = (lambda d: progress(d, total)) if progress else (lambda d: None)
+        if self._one_leg:  # one operation: a whole run in one segment when it fits
+            for seg in _leg(run, run.plan, run.init.x0, 0, total, self._segment_steps,
+                            report, whole=self._segment_steps >= total):
+                yield CycleSegment(0, "there", seg)
+            return
         x, start = run.init.x0, 0
         for c in range(self.cycles):
-            for (leg, p), n in zip(self._legs, self._lengths, strict=True):
+            for i, ((leg, p), n) in enumerate(zip(self._legs, self._lengths, strict=True)):
+                if c == self.cycles - 1 and i == len(self._legs) - 1:
+                    n += self._settle  # the settling after the last leg
                 seg = None
                 for seg in _leg(run, p, x, start, n, self._segment_steps, report):
                     yield CycleSegment(c, leg, seg)
@@ -542,6 +597,7 @@ def _nice_below(x: float) -> float:
     return 10.0 ** (e - 1)
 
 
-__all__ = ["CycleRun", "CycleSegment", "SimulationResult", "TipOver", "UnstableStepError",
+__all__ = ["CycleRun", "CycleSegment", "Horizon", "SimulationResult", "TipOver",
+           "UnstableStepError",
            "memory_budget_bytes", "parked_inputs", "plan_inputs", "simulate", "simulate_cycles",
-           "simulate_segments", "step_bytes", "tip_over", "tip_over_detector"]
+           "simulate_over", "simulate_segments", "step_bytes", "tip_over", "tip_over_detector"]

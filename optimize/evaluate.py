@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 from anchorsim.model.coordinates import SLIP_X
-from anchorsim.model.harvester import INTERNAL_KEYS, HarvesterModel
+from anchorsim.model.harvester import INTERNAL_KEYS
 from anchorsim.model.integrate import (
     Drive,
     Integrator,
@@ -31,7 +31,7 @@ from anchorsim.model.integrate import (
 )
 from anchorsim.model.modes import parked_modes
 from anchorsim.model.parameters import MODEL_KEYS, ParameterError, ParameterSet
-from anchorsim.model.simulation import check_step, compiled_integrator
+from anchorsim.model.simulation import check_step, compiled_integrator, memory_budget_bytes
 from anchorsim.model.statics import (
     WHEEL_Y,
     InitialState,
@@ -90,8 +90,10 @@ class Horizon:
     pause: float = 0.0
 
     @classmethod
-    def of_cycles(cls, cycles: int, cycle_time: float, pause: float = 0.0) -> Horizon:
-        return cls(2 * cycles * (cycle_time + pause), cycles, cycle_time, pause)
+    def of_cycles(cls, cycles: int, cycle_time: float, pause: float = 0.0,
+                  settle: float = 0.0) -> Horizon:
+        """``cycles`` there and back, then ``settle`` s at rest after the last leg."""
+        return cls(2 * cycles * (cycle_time + pause) + settle, cycles, cycle_time, pause)
 
     def stage(self, t: np.ndarray) -> np.ndarray:
         """Stage inputs ``(tau, s)`` at times ``t`` (``_link_drive``)."""
@@ -126,6 +128,28 @@ class Run:
     measures: dict[str, float]
 
 
+# Arrays of a step the optimiser holds at once: the states and outputs of a run, their
+# adjoint seeds, the adjoint's own, and the best run of the other start [x 8 bytes].
+EVALUATOR_ARRAYS = 6
+
+
+def evaluator_bytes(n_steps: int, integ: Integrator) -> int:
+    """Memory the optimiser's runs over ``n_steps`` take [bytes] (``EVALUATOR_ARRAYS``)."""
+    return int(n_steps) * (integ.nx + integ.ny) * 8 * EVALUATOR_ARRAYS
+
+
+def check_memory(n_steps: int, integ: Integrator, dt: float) -> None:
+    """Refuse, before the work, a horizon whose runs would not fit in memory (as
+    ``simulate`` does; ``$ANCHORSIM_MEMORY_GB``), saying how much it needs."""
+    need, budget = evaluator_bytes(n_steps, integ), memory_budget_bytes()
+    if need > budget:
+        raise ParameterError(
+            f"the optimiser's horizon of {n_steps * dt:g} s at its step {dt:g} s "
+            f"({n_steps} steps) takes about {need / 2**30:.3g} GiB in memory, over the "
+            f"{budget / 2**30:.3g} GiB limit ($ANCHORSIM_MEMORY_GB): give fewer [task] "
+            "cycles, a shorter cycle or settling time, or a larger [optimize] time_step_s")
+
+
 class Evaluator:
     """Measures of a candidate and their gradients (``MEASURES``)."""
 
@@ -133,15 +157,16 @@ class Evaluator:
 
     def __init__(self, params: ParameterSet, links: dict, duration: float | Horizon,
                  u0: np.ndarray, dt: float = NLP_DT, width: float = SMOOTHING_WIDTH) -> None:
-        self.model: HarvesterModel = compiled_integrator()[0]
+        self.model, plain = compiled_integrator()
+        self.horizon = duration if isinstance(duration, Horizon) else Horizon(duration)
+        self.n = round(self.horizon.duration / dt)
+        check_memory(self.n, plain, dt)  # before any work (the same states and outputs)
         self.integ = opt_integrator(width)
         self.params, self.links, self.u0 = params, links, u0
+        self.dt = dt
         # The same stability check as the simulator's (model.simulation.check_step).
         check_step(parked_modes(self.model, params, u0)[2], dt,
                    "[optimize] time_step_s")
-        self.dt = dt
-        self.horizon = duration if isinstance(duration, Horizon) else Horizon(duration)
-        self.n = round(self.horizon.duration / dt)
         self.i_tension = self.model.output_names.index("rope_tension_N")
         self.i_rest = len(MODEL_KEYS) + INTERNAL_KEYS.index("rope_rest_length_m")
         # The pre-tension is also the constant-pull drum's set-point, read by the equations.

@@ -173,13 +173,15 @@ def peak_limit_kN(site: Site, sin_to_stem: float = 1.0) -> tuple[float, str]:
 
 
 def site_horizon(site: Site) -> Horizon:
-    """What the optimiser judges for ``site``: one operation and the settling time after
-    it (what a stop does after the cycle counts too), or the site's ``[task] cycles`` there
-    and back, each leg the cycle time and ``pause_s`` at rest (the last leg's rest is the
-    settling then)."""
-    if site.cycles is None:
-        return Horizon(site.cycle_time + site.settle_time)
-    return Horizon.of_cycles(site.cycles, site.cycle_time, site.pause_s or 0.0)
+    """What the optimiser judges for ``site``: the site's horizon (``Site.horizon``, the
+    one every command judges), its legs the cycle time: one operation and the settling
+    time after it (what a stop does after the cycle counts too), or the site's ``[task]
+    cycles`` there and back, each leg the cycle time and ``pause_s`` at rest, and the
+    settling after the last."""
+    h = site.horizon
+    if h.cycles is None:
+        return Horizon(site.cycle_time + h.settle_s)
+    return Horizon.of_cycles(h.cycles, site.cycle_time, h.pause_s, h.settle_s)
 
 
 def site_evaluator(site: Site) -> Evaluator:

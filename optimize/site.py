@@ -38,11 +38,12 @@ from __future__ import annotations
 
 import difflib
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from anchorsim.model import anchor_tree
+from anchorsim.model.horizon import Horizon
 from anchorsim.model.judge import Requirements
 from anchorsim.model.parameters import (
     SITE_TABLES,
@@ -96,24 +97,29 @@ class Rule:
 
 def check_rules(rules: list[Rule], where: str) -> None:
     """Refuse a rule on itself and rules that ask links to wait for each other in a loop
-    (no plan could meet them)."""
+    no plan can meet: a loop is possible only when every rule in it lets a link start with
+    the other (``starts_after_start_of`` with no delay: the links start together)."""
     for r in rules:
         if r.link == r.other:
             raise ParameterError(f"{where}: the rule '{r.describe()}' refers to its own link")
-    after = {}
+    after: dict[str, list[Rule]] = {}
     for r in rules:
-        after.setdefault(r.link, set()).add(r.other)
+        after.setdefault(r.link, []).append(r)
 
-    def visit(n: str, path: tuple[str, ...]) -> None:
-        for m in after.get(n, ()):
-            if m in path:
-                loop = " -> ".join((*path[path.index(m):], m))
-                raise ParameterError(f"{where}: the ordering rules wait for each other in a "
-                                     f"loop ({loop}); no plan can meet them")
-            visit(m, (*path, m))
+    def visit(nodes: tuple[str, ...], chain: tuple[Rule, ...]) -> None:
+        for r in after.get(nodes[-1], ()):
+            if r.other in nodes:
+                loop = (*chain[nodes.index(r.other):], r)
+                if any(x.after_end or x.delay > 0 for x in loop):
+                    names = " -> ".join((*(x.link for x in loop), r.other))
+                    raise ParameterError(
+                        f"{where}: the ordering rules wait for each other in a loop ({names}: "
+                        f"{'; '.join(x.describe() for x in loop)}); no plan can meet them")
+                continue
+            visit((*nodes, r.other), (*chain, r))
 
     for n in after:
-        visit(n, (n,))
+        visit((n,), ())
 
 
 @dataclass(frozen=True)
@@ -159,6 +165,7 @@ class Site:
     cycles: int | None = None  # [task] cycles: the plan there and back this many times
     pause_s: float | None = None  # [task] pause_s: at rest after each leg of a cycle
     has_task: bool = False  # the file (or a file it builds on) has a [task] table
+    horizon: Horizon = field(default_factory=Horizon)  # the task's, for every command
 
 
 
@@ -290,6 +297,23 @@ def _check_reach(baseline: MotionPlan, links: dict[str, LinkLimits], params: Par
                 f"acceleration {c.max_acceleration / k:g} {u}/s2 ([crane] {name}_*)")
 
 
+def with_links(plan: MotionPlan, links: dict[str, LinkLimits]) -> MotionPlan:
+    """The task's baseline where a file gives ``[links]``: the links win over the plan
+    (one task for every command): each link moves from the link's start to its end, at
+    the plan's start time, within the lower of the plan's and the link's speed,
+    acceleration and braking. The plan's own start and end poses are not read."""
+    moves = {n: replace(m, start=links[n].start, end=links[n].end,
+                        max_speed=min(m.max_speed, links[n].max_speed),
+                        max_acceleration=min(m.max_acceleration, links[n].max_acceleration),
+                        max_braking=min(m.max_braking, links[n].max_braking))
+             for n, m in plan.links.items()}
+    out = MotionPlan(links=moves, name=f"{plan.name} with the site's [links]",
+                     description=plan.description)
+    if plan.duration is not None and plan.duration >= out.moves_end_time:
+        out = replace(out, duration=plan.duration)
+    return out
+
+
 def task_plan(tables: dict[str, Any]) -> MotionPlan:
     """The ``[task] plan`` of a file's site tables (``site_tables``: a plan file's path is
     absolute there): a built-in plan's name or a plan file; default the paper's Tab. 2."""
@@ -333,8 +357,12 @@ def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None =
     # could not haul in).
     lo_default = 1.0 + (params["winch_deadband_kN"] if params.constant_pull else 0.0)
     lo = _num(opt.get("pretension_min_kN", lo_default), f"{source} [optimize] pretension_min_kN")
-    # Default: up to 40 kN, or below the rope's breaking force for a weaker rope.
-    hi = _num(opt.get("pretension_max_kN", min(40.0, 0.9 * params["rope_breaking_force_kN"])),
+    # Default: up to 40 kN, below the rope's breaking force for a weaker rope and within
+    # what the winch pulls (a constant-pull set-point with its deadband).
+    pull = params["winch_rated_pull_kN"] - (params["winch_deadband_kN"]
+                                            if params.constant_pull else 0.0)
+    hi = _num(opt.get("pretension_max_kN",
+                      min(40.0, 0.9 * params["rope_breaking_force_kN"], pull)),
               f"{source} [optimize] pretension_max_kN")
     if hi <= lo or hi >= params["rope_breaking_force_kN"]:
         raise ParameterError(f"{source} [optimize]: need pretension_min_kN < pretension_max_kN "
@@ -357,9 +385,10 @@ def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None =
         raise ParameterError(f"{source} [task] cycles: a whole number >= 1, got {cycles!r}")
     pause = (None if "pause_s" not in task else
              _num(task["pause_s"], f"{source} [task] pause_s", 0.0, False))
-    baseline = task_plan(tables)
-    cycle = _num(task.get("cycle_time_s", baseline.total_duration), f"{source} [task] cycle_time_s")
-    settle = _num(task.get("settle_time_s", 2.0), f"{source} [task] settle_time_s", 0.0, False)
+    if pause is not None and cycles is None:
+        raise ParameterError(f"{source} [task] pause_s = {pause:g} s: a pause after each leg "
+                             "of a cycle goes with 'cycles' (give [task] cycles, or drop it)")
+    plan = task_plan(tables)
     links: dict[str, LinkLimits] = {}
     given = tables.get("links", {})
     for name in given:
@@ -368,7 +397,7 @@ def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None =
             raise ParameterError(f"{source}: unknown link [links.{name}]"
                                  + (f"; did you mean '{close[0]}'?" if close else ""))
     for name in LINK_NAMES:
-        info, m = LINK_BY_NAME[name], baseline.links[name]
+        info, m = LINK_BY_NAME[name], plan.links[name]
         u, k = info.unit, info.to_si
         g = given.get(name, {})
         keys = (f"start_{u}", f"end_{u}", f"max_speed_{u}_s", f"max_acceleration_{u}_s2",
@@ -382,11 +411,24 @@ def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None =
             max_acceleration=_num(g.get(keys[3], m.max_acceleration / k), f"{where} {keys[3]}") * k,
             max_braking=_num(g.get(keys[4], m.max_braking / k), f"{where} {keys[4]}") * k,
         )
+    baseline = with_links(plan, links) if given else plan
+    cycle = _num(task.get("cycle_time_s", baseline.total_duration), f"{source} [task] cycle_time_s")
+    if cycle + 1e-9 < baseline.moves_end_time:
+        raise ParameterError(
+            f"{source} [task] cycle_time_s = {cycle:g} s ends before the moves of the task's "
+            f"plan '{baseline.name}' do ({baseline.moves_end_time:g} s): the cycle and the "
+            "settling after it would cut the plan short; give a cycle time at least that "
+            "long")
+    settle = _num(task.get("settle_time_s", 2.0), f"{source} [task] settle_time_s", 0.0, False)
     _check_reach(baseline, links, params, source)
     rules = []
     for i, r in enumerate(task.get("rule", [])):
         where = f"{source} [[task.rule]] #{i + 1}"
         _only(r, ("link", "starts_after_end_of", "starts_after_start_of", "delay_s"), where)
+        if "starts_after_end_of" in r and "starts_after_start_of" in r:
+            raise ParameterError(f"{where}: give one of 'starts_after_end_of' and "
+                                 "'starts_after_start_of' per rule (a second rule for the "
+                                 "other)")
         other = r.get("starts_after_end_of", r.get("starts_after_start_of"))
         if r.get("link") not in LINK_BY_NAME or other not in LINK_BY_NAME:
             raise ParameterError(f"{where}: 'link' and 'starts_after_end_of' (or "
@@ -402,4 +444,6 @@ def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None =
         rules=tuple(rules), anchor_capacity_source=capacity_source,
         name=Path(source).stem if base_dir is not None else source,
         cycles=cycles, pause_s=pause, has_task=bool(tables.get("task")),
+        horizon=Horizon(cycle if "cycle_time_s" in task else None, settle, cycles,
+                        pause or 0.0),
     )

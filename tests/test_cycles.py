@@ -74,12 +74,13 @@ def test_the_returned_run_samples_each_legs_plan_and_bad_pauses_are_input_errors
     import pandas as pd
 
     from anchorsim import api
+    from anchorsim.model.horizon import Horizon
     from anchorsim.model.parameters import ParameterError, load_parameters
 
     monkeypatch.setattr(api, "SEGMENT_STEPS", 2_000)
     params = load_parameters("paper-fit")
-    res = api.run_simulation(params, "paper", dt=1e-4, duration=None, out_dir=tmp_path / "c",
-                             plots=False, cycles=api.Cycles(1, 0.2), echo=lambda s: None)
+    res = api.run_simulation(params, "paper", dt=1e-4, out_dir=tmp_path / "c", plots=False,
+                             horizon=Horizon(cycles=1, pause_s=0.2), echo=lambda s: None)
     ts = pd.read_parquet(tmp_path / "c" / "timeseries.parquet").set_index("time_s")
     f = res.frame().set_index("time_s")
     both = f.index.intersection(ts.index)
@@ -88,9 +89,8 @@ def test_the_returned_run_samples_each_legs_plan_and_bad_pauses_are_input_errors
                                atol=1e-9)
     for pause in (math.nan, math.inf, -1.0):
         with pytest.raises(ParameterError, match="pause"):
-            api.run_simulation(params, "paper", dt=1e-4, duration=None,
-                               out_dir=tmp_path / "d", plots=False,
-                               cycles=api.Cycles(1, pause), echo=lambda s: None)
+            api.run_simulation(params, "paper", dt=1e-4, out_dir=tmp_path / "d", plots=False,
+                               horizon=Horizon(cycles=1, pause_s=pause), echo=lambda s: None)
     assert not (tmp_path / "d").exists()
 
 

@@ -440,7 +440,9 @@ def test_gradients_over_cycles_match_finite_differences():
     from anchorsim.optimize.nlp import site_evaluator
 
     ev = site_evaluator(site)
-    assert ev.horizon.cycles == 1 and ev.n == round(2 * (4.5 + 0.5) / ev.dt)
+    # one cycle there and back, then the settling after the last leg (as simulate's)
+    assert ev.horizon.cycles == 1
+    assert ev.n == round((2 * (4.5 + 0.5) + site.settle_time) / ev.dt)
     timing = {n: (m.start_time, m.max_speed, m.max_acceleration, m.max_braking)
               for n, m in site.baseline.links.items()}
     assert_gradients_match(ev, timing, 20.0, ev.MEASURES, (("boom", 0), ("boom", 1),

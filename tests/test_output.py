@@ -6,7 +6,7 @@ import sys
 import time
 
 from anchorsim.cli import EXIT_INPUT, EXIT_OK, main
-from anchorsim.output import STALE_S, atomic_output_dir
+from anchorsim.output import YOUNG_S, atomic_output_dir
 
 
 def test_a_rerun_leaves_exactly_its_own_files(tmp_path):
@@ -34,7 +34,7 @@ def test_stale_temporaries_of_a_killed_run_are_swept_away(tmp_path):
     for d in (stale, fresh):
         d.mkdir()
         (d / "big.parquet").write_bytes(b"0" * 1000)
-    past = time.time() - 2 * STALE_S
+    past = time.time() - 2 * YOUNG_S
     os.utime(stale, (past, past))
     with atomic_output_dir(out) as tmp:
         (tmp / "summary.json").write_text("{}")

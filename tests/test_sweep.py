@@ -35,17 +35,17 @@ def test_cartesian_product():
     assert len(pts) == 6 and pts[1] == {"slope_percent": 50.0, "pretension_kN": 20.0}
 
 
-REAL_SIMULATE = model_simulation.simulate
+REAL_SIMULATE = model_simulation.simulate_over
 
 
 def _tiny(tmp_path, monkeypatch, calls, fail_at=None):
-    def counting(params, plan, **kw):
+    def counting(params, plan, horizon, **kw):
         calls.append(params["slope_percent"])
         if params["slope_percent"] == fail_at:
             raise RuntimeError("boom")
-        return REAL_SIMULATE(params, plan, **kw)
+        return REAL_SIMULATE(params, plan, horizon, **kw)
 
-    monkeypatch.setattr(model_simulation, "simulate", counting)
+    monkeypatch.setattr(model_simulation, "simulate_over", counting)
     axes = [sw.parse_axis("slope_percent", "40:60:10")]
     return sw.run_sweep(axes, load_parameters("paper-fit"), load_plan("paper"),
                         out_dir=tmp_path, duration=0.3, workers=1, plots=False)

@@ -35,24 +35,31 @@ def run_from(start, run, seconds, dt=1e-3):
 
 
 def test_a_locked_drum_is_the_constant_pull_drum_with_no_line_speed():
-    """Constant pull with both line-speed limits zero gives the locked winch's run exactly,
-    whatever the loop's other settings (a slower loop, a narrower band: a different
-    parameter vector), on a run whose peak leaves the deadband (the loop would pay out if
-    it could)."""
+    """A locked drum is the constant-pull drum whose line-speed limits are zero (the model's
+    vector), whatever the loop's other settings (a slower loop, a narrower band: a
+    different parameter vector), on a run whose peak leaves the deadband (the loop would
+    pay out if it could). A constant-pull setting with both speeds zero is refused: it is
+    the locked drum under another name."""
+    from anchorsim.model.parameters import LOCKED_DRUM_KEYS, MODEL_KEYS, ParameterError
+
     plan = "examples/paper-half-speed.json"
     locked = simulate(FIT, plan, dt=5e-4, duration=10.0)
-    no_speed = constant_pull(FIT, winch_max_line_speed_out_m_s=0.0,
-                             winch_max_line_speed_in_m_s=0.0, winch_time_constant_s=5.0,
-                             winch_deadband_kN=0.1)
-    assert not np.array_equal(no_speed.vector(), FIT.vector())
-    held = simulate(no_speed, plan, dt=5e-4, duration=10.0)
+    other_loop = FIT.replace(winch_time_constant_s=5.0, winch_deadband_kN=0.1)
+    assert not np.array_equal(other_loop.vector(), FIT.vector())
+    held = simulate(other_loop, plan, dt=5e-4, duration=10.0)
     free = simulate(constant_pull(FIT), plan, dt=5e-4, duration=10.0)
     assert np.array_equal(locked.outputs, held.outputs)
     assert np.array_equal(locked.states, held.states)
     assert np.all(locked.states[:, I_PAYOUT] == 0.0)
+    v = constant_pull(FIT).vector()
+    for key in LOCKED_DRUM_KEYS:
+        v[MODEL_KEYS.index(key)] = 0.0
+    np.testing.assert_array_equal(v, FIT.vector())
     # the run really asks the drum to move: the free one pays out
     assert locked.rope_tension.max() > 1e3 * (FIT["pretension_kN"] + FIT["winch_deadband_kN"])
     assert free.output("winch_payout_m").max() > 5e-3
+    with pytest.raises(ParameterError, match="that is a locked drum"):
+        constant_pull(FIT, winch_max_line_speed_out_m_s=0.0, winch_max_line_speed_in_m_s=0.0)
 
 
 @pytest.mark.parametrize("start_kN,set_kN", [(20.0, 15.0), (13.0, 18.0)])

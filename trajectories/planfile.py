@@ -202,6 +202,9 @@ def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
 
 def load_plan(name_or_path: str | Path) -> MotionPlan:
     """A built-in plan by name (``paper``, ``idle``) or a plan file by path."""
+    if not isinstance(name_or_path, str | Path):
+        raise PlanError(f"a plan is a built-in plan's name ({', '.join(BUILTIN_PLANS)}) or a "
+                        f"plan file's path, got {type(name_or_path).__name__} {name_or_path!r}")
     if str(name_or_path) in BUILTIN_PLANS:
         name = str(name_or_path)
         text = resources.files(__package__).joinpath("plans", f"{name}.json").read_text("utf-8")

@@ -1,0 +1,159 @@
+"""Result folders a second run cannot break: one writer per folder (a lock, tested with
+two real processes), a live run's temporary never taken for a leftover however long it
+runs, a publish that cannot happen refused before the work or cleaned up after it."""
+
+import errno
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from anchorsim import output
+from anchorsim.cli import EXIT_INPUT, EXIT_OK, main
+
+QUICK = ["--plan", "idle", "--duration", "0.1", "--dt", "5e-4", "--no-plots"]
+
+
+def _leftovers(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name.startswith(".anchorsim-")
+                  or ".tmp-" in p.name or ".old-" in p.name)
+
+
+HOLD = """
+import sys, time
+from pathlib import Path
+from anchorsim.output import atomic_output_dir
+with atomic_output_dir(Path(sys.argv[1]), "simulate") as tmp:
+    (tmp / "summary.json").write_text("{}")
+    print("holding", flush=True)
+    time.sleep(float(sys.argv[2]))
+"""
+
+
+def _holder(out: Path, seconds: float) -> subprocess.Popen:
+    p = subprocess.Popen([sys.executable, "-c", HOLD, str(out), str(seconds)],
+                         stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "holding"
+    return p
+
+
+def test_a_second_command_into_a_folder_being_written_is_refused(tmp_path, capsys):
+    out = tmp_path / "run"
+    holder = _holder(out, 30)
+    try:
+        for cmd in (["simulate", *QUICK], ["sweep", "slope_percent", "40", "--plan", "idle",
+                                           "--duration", "0.1", "--workers", "1"]):
+            assert main([*cmd, "--out", str(out)]) == EXIT_INPUT
+            assert "another anchorsim run is writing" in capsys.readouterr().err
+    finally:
+        holder.kill()
+        holder.wait()
+    # the holder died mid-run: its lock died with it, the folder is free again
+    assert main(["simulate", *QUICK, "--out", str(out)]) == EXIT_OK
+    assert not (out / "sweep.csv").exists() and (out / "summary.json").exists()
+    assert _leftovers(tmp_path) == [] or all(
+        n.startswith(".anchorsim-tmp-") for n in _leftovers(tmp_path))  # young: kept
+
+
+def test_a_live_runs_temporary_is_never_swept_however_old(tmp_path):
+    out = tmp_path / "run"
+    holder = _holder(out, 30)
+    try:
+        (live,) = tmp_path.glob(".anchorsim-tmp-*")
+        past = time.time() - 3600  # an hour-long run: its folder looks an hour old
+        os.utime(live, (past, past))
+        dead = tmp_path / ".anchorsim-tmp-dead"
+        dead.mkdir()
+        os.utime(dead, (past, past))
+        with output.atomic_output_dir(tmp_path / "other") as tmp:
+            (tmp / "summary.json").write_text("{}")
+        assert live.is_dir() and (live / "summary.json").exists()
+        assert not dead.exists()  # nobody holds it: a killed run's leftover
+    finally:
+        holder.kill()
+        holder.wait()
+
+
+def test_the_working_folder_is_refused_before_the_work(tmp_path, capsys, monkeypatch):
+    here = tmp_path / "empty"
+    here.mkdir()
+    monkeypatch.chdir(here)
+    assert main(["simulate", *QUICK, "--out", "."]) == EXIT_INPUT
+    assert "the folder you are working in" in capsys.readouterr().err
+    assert list(here.iterdir()) == [] and _leftovers(tmp_path) == []
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root may replace a write-protected folder")
+def test_a_write_protected_result_is_refused_before_the_work(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["simulate", *QUICK, "--out", str(out)]) == EXIT_OK
+    out.chmod(0o555)
+    try:
+        assert main(["simulate", *QUICK, "--out", str(out)]) == EXIT_INPUT
+        assert "write-protected" in capsys.readouterr().err
+        assert _leftovers(tmp_path) == []
+    finally:
+        out.chmod(0o755)
+
+
+@pytest.mark.parametrize("which", [0, 1])
+def test_a_failed_publish_leaves_the_earlier_result_and_nothing_else(tmp_path, capsys,
+                                                                     monkeypatch, which):
+    out = tmp_path / "run"
+    assert main(["simulate", *QUICK, "--out", str(out)]) == EXIT_OK
+    before = json.loads((out / "summary.json").read_text())
+    real, calls = os.replace, []
+
+    def failing(a, b):
+        calls.append(a)
+        if len(calls) == which + 1:
+            raise OSError(errno.EBUSY, "Device or resource busy")
+        return real(a, b)
+
+    monkeypatch.setattr(output.os, "replace", failing)
+    assert main(["simulate", *QUICK, "--out", str(out)]) == EXIT_INPUT
+    assert "cannot" in capsys.readouterr().err
+    monkeypatch.setattr(output.os, "replace", real)
+    assert json.loads((out / "summary.json").read_text()) == before
+    assert _leftovers(tmp_path) == []
+
+
+def test_sighup_leaves_no_temporary(tmp_path):
+    code = (
+        "import os, signal, sys\n"
+        "from pathlib import Path\n"
+        "from anchorsim import cli\n"
+        "from anchorsim.output import atomic_output_dir\n"
+        "signal.signal(signal.SIGHUP, cli._terminate)\n"
+        f"with atomic_output_dir(Path({str(tmp_path / 'run')!r})) as tmp:\n"
+        "    (tmp / 'timeseries.parquet').write_bytes(b'0' * 10000)\n"
+        "    os.kill(os.getpid(), signal.SIGHUP)\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True)
+    assert r.returncode == 128 + signal.SIGHUP
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_command_line_handles_hup_like_term(tmp_path):
+    """The real command, hung up mid-run (a closed terminal): exit 129, nothing left."""
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "anchorsim", "simulate", "--duration", "60",
+                          "--dt", "1e-4", "--no-plots", "--out", str(out)],
+                         stderr=subprocess.PIPE)
+    deadline = time.time() + 60
+    while not list(tmp_path.glob(".anchorsim-tmp-*")) and time.time() < deadline:
+        time.sleep(0.1)
+    p.send_signal(signal.SIGHUP)
+    assert p.wait(timeout=60) == 128 + signal.SIGHUP
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_long_but_valid_out_name_works(tmp_path):
+    out = tmp_path / ("r" * 250)
+    assert main(["simulate", *QUICK, "--out", str(out)]) == EXIT_OK
+    assert (out / "summary.json").exists() and _leftovers(tmp_path) == []
