@@ -9,14 +9,16 @@ on; running the same sweep into the same folder again skips the points already t
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import itertools
 import json
 import math
 import os
+import signal
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -396,9 +398,11 @@ def _run_dask(todo: list[dict[str, float]], params: ParameterSet, plan: MotionPl
         client, cluster = Client(scheduler), None
     else:
         n = workers or os.cpu_count() or 1
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.WARNING)
+        with _children_ignore_ctrl_c():
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=logging.ERROR)
         client = Client(cluster)
+    futures = []
     try:
         p_f, plan_f = client.scatter(params, broadcast=True), client.scatter(plan, broadcast=True)
         futures = [client.submit(run_point, p_f, plan_f, p, dt, duration, pure=False)
@@ -406,9 +410,35 @@ def _run_dask(todo: list[dict[str, float]], params: ParameterSet, plan: MotionPl
         for fut in as_completed(futures):
             record(fut.result())
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        # Interrupted or done: the rest cancelled, the workers stopped without a word
+        # (what finished is in sweep.csv; the command says how to resume).
+        with contextlib.suppress(Exception):
+            client.cancel(futures)
+        quiet = logging.getLogger("distributed")
+        level, quiet.level = quiet.level, logging.CRITICAL
+        try:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+        finally:
+            quiet.setLevel(level)
+
+
+@contextlib.contextmanager
+def _children_ignore_ctrl_c() -> Iterator[None]:
+    """Worker processes started in here ignore the terminal's Ctrl-C, which reaches the
+    whole foreground process group (an ignored signal stays ignored in a child, and
+    Python then installs no KeyboardInterrupt): this process stops them itself, without
+    their tracebacks. SIGINT is ignored only while they start, then restored."""
+    try:
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # not the main thread: leave it
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _knees(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan) -> list[dict]:

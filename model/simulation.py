@@ -279,9 +279,11 @@ def step_bytes(model: HarvesterModel, integ: Integrator) -> int:
     return 12 * (nx + ny + nu * (2 + len(integ.nodes)) + table)
 
 
-def memory_budget_bytes() -> int:
+def memory_budget_bytes(whole_machine: bool = False) -> int:
     """What one run may hold in memory: ``$ANCHORSIM_MEMORY_GB``, else half the machine's
-    memory (at most 2 GiB)."""
+    memory (at most 2 GiB: a longer run streams in segments); ``whole_machine`` (work that
+    cannot stream, the optimiser's): three quarters of the machine's memory or of the
+    process's address-space limit (``ulimit -v``), whichever is smaller."""
     env = os.environ.get("ANCHORSIM_MEMORY_GB")
     if env:
         try:
@@ -296,7 +298,14 @@ def memory_budget_bytes() -> int:
         total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
     except (ValueError, OSError, AttributeError):
         total = 4 * 2**30
-    return int(min(total / 2, 2 * 2**30))
+    if not whole_machine:
+        return int(min(total / 2, 2 * 2**30))
+    import resource
+
+    limit = resource.getrlimit(resource.RLIMIT_AS)[0]
+    if limit != resource.RLIM_INFINITY:
+        total = min(total, limit)
+    return int(0.75 * total)
 
 
 MAX_STEPS = 10**9  # steps of one run (28 hours at the paper's 0.1 ms)

@@ -128,9 +128,11 @@ class Run:
     measures: dict[str, float]
 
 
-# Arrays of a step the optimiser holds at once: the states and outputs of a run, their
-# adjoint seeds, the adjoint's own, and the best run of the other start [x 8 bytes].
-EVALUATOR_ARRAYS = 6
+# Copies of a step's states and outputs the optimiser holds at once: a run's, the seeds of
+# its three measures (and their stacked and padded copies in the adjoint) and the best run
+# of the other start [x 8 bytes]. Measured: a run and its gradients peak at 10.2 copies
+# (tracemalloc, tests/test_hostile_round2.py).
+EVALUATOR_ARRAYS = 13
 
 
 def evaluator_bytes(n_steps: int, integ: Integrator) -> int:
@@ -141,13 +143,14 @@ def evaluator_bytes(n_steps: int, integ: Integrator) -> int:
 def check_memory(n_steps: int, integ: Integrator, dt: float) -> None:
     """Refuse, before the work, a horizon whose runs would not fit in memory (as
     ``simulate`` does; ``$ANCHORSIM_MEMORY_GB``), saying how much it needs."""
-    need, budget = evaluator_bytes(n_steps, integ), memory_budget_bytes()
+    need, budget = evaluator_bytes(n_steps, integ), memory_budget_bytes(whole_machine=True)
     if need > budget:
         raise ParameterError(
             f"the optimiser's horizon of {n_steps * dt:g} s at its step {dt:g} s "
             f"({n_steps} steps) takes about {need / 2**30:.3g} GiB in memory, over the "
-            f"{budget / 2**30:.3g} GiB limit ($ANCHORSIM_MEMORY_GB): give fewer [task] "
-            "cycles, a shorter cycle or settling time, or a larger [optimize] time_step_s")
+            f"{budget / 2**30:.3g} GiB this machine allows ($ANCHORSIM_MEMORY_GB sets it): "
+            "give fewer [task] cycles, a shorter cycle or settling time, or a larger "
+            "[optimize] time_step_s")
 
 
 class Evaluator:

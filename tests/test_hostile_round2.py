@@ -1,0 +1,222 @@
+"""The second round of hostile but realistic use (issue 20): each case failed before;
+a user's mistake is exit 2 naming it (or it works), never an internal error, a made-up
+point or a verdict for a machine that cannot exist."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from anchorsim.cli import EXIT_INPUT, EXIT_OK, main
+from anchorsim.model.parameters import ParameterError, load_parameters
+
+QUICK = ["--plan", "idle", "--duration", "0.1", "--dt", "5e-4", "--no-plots"]
+
+
+def _refused(capsys, args, needle):
+    rc = main(args)
+    err = capsys.readouterr().err
+    assert rc == EXIT_INPUT, err
+    assert err.startswith("error: ") or "Error:" in err
+    assert "internal error" not in err and "Traceback" not in err
+    assert needle in err, err
+    return err
+
+
+# --- winch settings the machine cannot have
+def test_a_locked_winch_is_not_pre_tensioned_above_what_it_pulls(tmp_path, capsys):
+    f = tmp_path / "site.toml"
+    f.write_text('base = "paper-fit"\n[winch]\nwinch_rated_pull_kN = 12\n'
+                 '[rope]\npretension_kN = 10\n')
+    from anchorsim.optimize import load_site
+
+    assert load_site(f).pretension_range_kN[1] == 12  # the search stays within the pull
+    f.write_text('base = "paper-fit"\n[winch]\nwinch_rated_pull_kN = 12\n'
+                 '[rope]\npretension_kN = 23.7\n')
+    _refused(capsys, ["simulate", "--config", str(f), *QUICK, "--out", str(tmp_path / "o")],
+             "above what the winch pulls")
+    f.write_text('base = "paper-fit"\n[winch]\nwinch_rated_pull_kN = 12\n'
+                 '[optimize]\npretension_max_kN = 30\n')
+    _refused(capsys, ["optimize", "--config", str(f), "--out", str(tmp_path / "o")],
+             "pretension_max_kN = 30 kN")
+
+
+def test_limits_are_compared_beyond_rounding():
+    p = load_parameters("paper-fit").replace(winch_rated_pull_kN=42.3, winch_deadband_kN=2.2)
+    assert p.replace(winch_mode="constant-pull", pretension_kN=40.1)["pretension_kN"] == 40.1
+
+
+# --- crashes that were internal errors
+@pytest.mark.parametrize("args,needle", [
+    (["simulate", "--duration", "1e305"], "steps"),
+    (["simulate", "--dt", "1e-320"], "steps"),
+    (["simulate", "--cycles", "1", "--pause-s", "1e305"], "steps"),
+    (["sweep", "slope_percent", "40:60:1e-320"], "more than"),
+    (["sweep", "slope_percent", "150:200:10"], "outside the admissible range"),
+    (["envelope", "--slopes", "90:150:20"], "outside the admissible range"),
+    (["sweep", "--worker", "2", "slope_percent", "40"], "No such option: --worker"),
+])
+def test_overflow_and_out_of_range_are_refused_before_the_work(tmp_path, capsys, args,
+                                                               needle):
+    out = tmp_path / "o"
+    t = time.perf_counter()
+    rc = main([*args, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == EXIT_INPUT and needle in err and "internal error" not in err, err
+    assert time.perf_counter() - t < 30 and not out.exists()
+
+
+def test_a_negative_axis_start_is_an_axis_not_an_option(tmp_path, capsys):
+    out = tmp_path / "sw"
+    assert main(["sweep", "axle_3_x_m", "-1.6:-1.5:0.1", "--plan", "idle", "--duration",
+                 "0.1", "--dt", "5e-4", "--workers", "1", "--no-plots",
+                 "--out", str(out)]) == EXIT_OK, capsys.readouterr().err
+    t = pd.read_csv(out / "sweep.csv")
+    assert list(t["axle_3_x_m"]) == [-1.6, -1.5]
+
+
+def test_numpy_scalars_a_mapping_and_plan_none_work_through_the_api():
+    from anchorsim import api
+
+    ref = api.simulate("paper-fit", "idle", dt=5e-4, duration=0.05)
+    res = api.simulate({"base": "paper-fit"}, "idle",
+                       dt=np.float32(5e-4), duration=np.float64(0.05))
+    np.testing.assert_allclose(res.rope_tension, ref.rope_tension, rtol=1e-6)
+    assert api.simulate("paper-fit", None, dt=1e-3, duration=np.float32(0.01)).plan.name \
+        == "paper"
+
+
+@pytest.mark.parametrize("config", [5, ["paper"], object()])
+def test_a_config_of_the_wrong_type_is_refused_by_name(config):
+    from anchorsim import api
+
+    with pytest.raises(ParameterError, match="a config is a built-in set's name"):
+        api.simulate(config)
+
+
+def test_a_plan_of_the_wrong_type_is_refused_by_name():
+    from anchorsim import api
+    from anchorsim.trajectories import PlanError
+
+    with pytest.raises(PlanError, match="a plan is a built-in plan's name"):
+        api.simulate("paper", 42)
+
+
+# --- strict JSON, words for no knee
+def test_no_knee_is_said_in_words_and_json_stays_strict(tmp_path, capsys):
+    out = tmp_path / "sw"
+    # a pre-tension the wheels alone never need on the model's slopes at this friction
+    assert main(["sweep", "slope_percent", "50", "--config", "paper-fit", "--plan", "idle",
+                 "--duration", "0.05", "--dt", "5e-4", "--workers", "1", "--no-plots",
+                 "--out", str(out)]) == EXIT_OK
+    f = tmp_path / "strong.toml"
+    f.write_text('base = "paper-fit"\n[site]\nwheel_friction = 2.0\n[rope]\n'
+                 'pretension_kN = 60\n')
+    out2 = tmp_path / "sw2"
+    assert main(["sweep", "slope_percent", "50", "--config", str(f), "--plan", "idle",
+                 "--duration", "0.05", "--dt", "5e-4", "--workers", "1", "--no-plots",
+                 "--out", str(out2)]) == EXIT_OK
+    text = capsys.readouterr().out
+    for name in ("knee.json", "sweep.json"):
+        raw = (out2 / name).read_text()
+        json.loads(raw, parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))
+        assert "Infinity" not in raw and "NaN" not in raw
+    knee = json.loads((out2 / "knee.json").read_text())[0]
+    assert knee["knee_slope_percent"] is None and "no knee up to 100 %" in knee["knee"]
+    assert "inf %" not in text and "no knee up to 100 %" in text
+
+
+# --- a hand-edited sweep.csv
+def test_a_hand_edited_table_keeps_no_duplicate_or_off_grid_row(tmp_path, monkeypatch):
+    from anchorsim import sweeps as sw
+    from anchorsim.trajectories import load_plan
+
+    axes = [sw.parse_axis("slope_percent", "40:60:10")]
+    params, plan = load_parameters("paper-fit"), load_plan("idle")
+
+    def run():
+        return sw.run_sweep(axes, params, plan, out_dir=tmp_path, duration=0.05, dt=5e-4,
+                            workers=1, plots=False)
+
+    first = run()
+    csv = tmp_path / "sweep.csv"
+    t = pd.read_csv(csv)
+    made_up = t.iloc[[0]].assign(slope_percent=45.0, rope_tension_max_kN=999.0)
+    bad = t.iloc[[1]].astype({"rope_tension_max_kN": object}).assign(
+        rope_tension_max_kN="abc")
+    edited = pd.concat([t, t.iloc[[0]], made_up, bad])
+    edited.to_csv(csv, index=False)
+    again = run()
+    assert list(again.table["slope_percent"]) == [40.0, 50.0, 60.0]
+    assert again.table["rope_tension_max_kN"].max() < 999
+    pd.testing.assert_series_equal(again.table["rope_tension_max_kN"],
+                                   first.table["rope_tension_max_kN"], rtol=1e-5)
+    assert pd.api.types.is_float_dtype(again.table["rope_tension_max_kN"])
+
+
+# --- the optimiser's memory
+def test_the_optimiser_refuses_a_horizon_that_would_not_fit_in_memory(tmp_path, capsys,
+                                                                    monkeypatch):
+    f = tmp_path / "site.toml"
+    f.write_text('base = "paper-fit"\n[task]\nplan = "idle"\ncycle_time_s = 1\n'
+                 'cycles = 400\n')
+    monkeypatch.setenv("ANCHORSIM_MEMORY_GB", "4")
+    t = time.perf_counter()
+    err = _refused(capsys, ["optimize", "--config", str(f), "--no-plots", "--out",
+                            str(tmp_path / "o")], "GiB in memory")
+    assert "cycles" in err and time.perf_counter() - t < 60
+
+
+def test_the_optimisers_memory_estimate_covers_what_it_takes(monkeypatch):
+    """The estimate holds above what the optimiser's runs really take (tracemalloc over a
+    forward run and its gradients), so the refusal above is not a guess."""
+    import tracemalloc
+
+    from anchorsim.model.simulation import compiled_integrator
+    from anchorsim.optimize import load_site
+    from anchorsim.optimize.evaluate import Candidate, evaluator_bytes
+    from anchorsim.optimize.nlp import site_evaluator
+
+    site = load_site(None, base="paper-fit")
+    ev = site_evaluator(site)
+    timing = {n: (m.start_time, m.max_speed, m.max_acceleration, m.max_braking)
+              for n, m in site.baseline.links.items()}
+    cand = Candidate(site.params["pretension_kN"], timing)
+    tracemalloc.start()
+    run = ev.run(cand)
+    ev.gradients(cand, run)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    estimate = evaluator_bytes(ev.n, compiled_integrator()[1])
+    # a run and its gradients; the optimiser also keeps the best of the other start
+    assert peak < estimate < 3 * peak, (peak / 2**20, estimate / 2**20)
+
+
+# --- Ctrl-C in a Dask sweep
+@pytest.mark.slow
+def test_ctrl_c_in_a_parallel_sweep_says_one_line_and_resumes(tmp_path):
+    out = tmp_path / "sw"
+    cmd = [sys.executable, "-m", "anchorsim", "sweep", "slope_percent", "40:80:2",
+           "--duration", "10", "--workers", "2", "--no-plots", "--out", str(out)]
+    p = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
+                         start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        csv = out / "sweep.csv"
+        if csv.exists() and len(csv.read_text().splitlines()) >= 3:
+            break
+        time.sleep(0.2)
+    os.killpg(p.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole process group
+    err = p.communicate(timeout=60)[1]
+    assert p.returncode == 130
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "interrupted" in lines[0], err
+    done = len(pd.read_csv(out / "sweep.csv"))
+    assert 0 < done < 21 and math.isfinite(done)
