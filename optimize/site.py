@@ -307,6 +307,8 @@ def with_links(plan: MotionPlan, links: dict[str, LinkLimits]) -> MotionPlan:
                         max_acceleration=min(m.max_acceleration, links[n].max_acceleration),
                         max_braking=min(m.max_braking, links[n].max_braking))
              for n, m in plan.links.items()}
+    if moves == plan.links:  # the links restate the plan
+        return plan
     out = MotionPlan(links=moves, name=f"{plan.name} with the site's [links]",
                      description=plan.description)
     if plan.duration is not None and plan.duration >= out.moves_end_time:

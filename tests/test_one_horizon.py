@@ -6,6 +6,8 @@ import json
 
 import pandas as pd
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from anchorsim.cli import EXIT_INPUT, EXIT_OK, main
 
@@ -143,3 +145,41 @@ def test_links_starting_together_are_accepted_and_a_rule_with_two_anchors_refuse
                  'starts_after_end_of = "telescope"\n')
     with pytest.raises(ParameterError, match="one of 'starts_after_end_of'"):
         load_site(f)
+
+
+@settings(max_examples=6, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(cycles=st.sampled_from([None, 1, 2]), settle=st.sampled_from([0.0, 0.3]),
+       pause=st.sampled_from([0.0, 0.2]), slope=st.sampled_from([40.0, 70.0]))
+def test_fuzz_simulate_and_sweep_agree_on_any_task(tmp_path_factory, cycles, settle, pause,
+                                                   slope):
+    """Any task a site may write (cycles or not, settling, pause, slope): the sweep's row
+    and simulate's summary are the same run (duration, figures, verdict), and the
+    optimiser's horizon is as long."""
+    from anchorsim.optimize import load_site
+    from anchorsim.optimize.nlp import site_horizon
+
+    folder = tmp_path_factory.mktemp("pair")
+    task = SITE.replace("cycles = 2\n", f"cycles = {cycles}\n" if cycles else "").replace(
+        "pause_s = 0.1\n", f"pause_s = {pause}\n" if cycles else "").replace(
+        "settle_time_s = 0.4", f"settle_time_s = {settle}").replace(
+        "[task]", f"[site]\nslope_percent = {slope}\n[task]")
+    f = folder / "site.toml"
+    f.write_text(task)
+    sim = folder / "sim"
+    assert main(["simulate", "--config", str(f), "--dt", "1e-3", "--no-plots",
+                 "--out", str(sim)]) == EXIT_OK
+    summary = json.loads((sim / "summary.json").read_text())
+    legs = 1 if cycles is None else 2 * cycles
+    duration = legs * (2.5 + (pause if cycles else 0.0)) + settle
+    assert summary["provenance"]["inputs"]["duration_s"] == pytest.approx(duration)
+    assert site_horizon(load_site(f)).duration == pytest.approx(duration)
+    sw = folder / "sweep"
+    assert main(["sweep", "slope_percent", str(slope), "--config", str(f), "--dt", "1e-3",
+                 "--workers", "1", "--no-plots", "--out", str(sw)]) == EXIT_OK
+    row = pd.read_csv(sw / "sweep.csv").to_dict("records")[0]
+    assert row["rope_tension_max_kN"] == pytest.approx(summary["rope_tension_kN"]["max"],
+                                                       rel=1e-5)
+    assert row["ground_slip_mm"] == pytest.approx(summary["ground_slip_mm"], rel=1e-5,
+                                                  abs=1e-6)
+    assert bool(row["safe"]) == summary["verdict"]["safe"]
