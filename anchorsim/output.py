@@ -118,6 +118,8 @@ def claim_output_dir(out: str | Path, kind: str | None = None, in_place: bool = 
         os.close(fd)
     _HELD[key] = [fd, 1]
     try:
+        # Again, holding the lock: a run that finished meanwhile may have published there.
+        check_output_dir(out, kind, in_place)
         yield out
     finally:
         del _HELD[key]

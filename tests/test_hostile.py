@@ -57,7 +57,7 @@ def test_a_plan_too_long_to_sample_is_refused_with_the_figure(tmp_path, capsys, 
 
 
 def test_a_simulation_the_disk_cannot_hold_is_refused(tmp_path, capsys):
-    f = _plan_file(tmp_path, column__start_time_s=1e6)
+    f = _plan_file(tmp_path, column__start_time_s=9e4)  # a day: ~0.9 TB, < 1e9 steps
     out = tmp_path / "out"
     err = _refused(capsys, ["simulate", "--plan", str(f), "--out", str(out)], out)
     assert "GiB on disk" in err

@@ -469,8 +469,10 @@ def test_a_constant_pull_set_point_optimised_over_cycles_is_exported_with_them(t
                    "--max-iter", "10", "--out", str(out)])
         rec = json.loads((out / "optimum.json").read_text())
         # The slide is the active constraint: re-simulated at 0.1 ms the optimum may miss
-        # it by a hair (then exit 3 and says so), never by more.
-        moved = rec["harvester_slide_mm"] + rec["initial_slide_mm"]
+        # it by a hair (then exit 3 and says so), never by more. The judge's slide: the
+        # settling when parked and the wheels' ground slip (not the c.g.'s end, which
+        # also moves as the body pitches on its tyres).
+        moved = rec["ground_slip_mm"] + rec["initial_slide_mm"]
         assert moved <= 15.0 * 1.02
         assert rc == 0 or (rc == EXIT_UNSAFE and all("along the slope" in d
                                                      for d in rec["diagnosis"]))

@@ -104,8 +104,8 @@ def test_a_result_the_disk_cannot_hold_is_refused_before_the_work(tmp_path, caps
     from anchorsim.cli import EXIT_INPUT, main
 
     out = tmp_path / "run"
-    # a year of operation: ~25 TB of time series
-    assert main(["simulate", "--duration", "3.2e7", "--out", str(out)]) == EXIT_INPUT
+    # a day of operation: ~0.9 TB of time series (below the step limit of one run)
+    assert main(["simulate", "--duration", "9e4", "--out", str(out)]) == EXIT_INPUT
     assert "GiB on disk" in capsys.readouterr().err and not out.exists()
 
 
