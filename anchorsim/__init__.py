@@ -23,6 +23,10 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0+unknown"
 
+# The subpackage first: its first import binds ``anchorsim.optimize`` to the module, which
+# would replace the function below (``anchorsim.optimize(...)`` then failing on a second
+# call); imported once here, the function keeps the name.
+from . import optimize as _optimize_package  # noqa: F401  (isort: skip)
 from .api import optimize, simulate, sweep
 
 __all__ = ["__version__", "optimize", "simulate", "sweep"]

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 from anchorsim.model.horizon import Horizon, as_horizon
 from anchorsim.model.judge import Requirements, judge
-from anchorsim.model.parameters import ParameterSet
+from anchorsim.model.parameters import ParameterError, ParameterSet
 from anchorsim.model.simulation import DEFAULT_DT, SimulationResult
 from anchorsim.model.simulation import simulate as _simulate
 from anchorsim.model.statistics import PlotRows, RunStatistics
@@ -25,25 +25,31 @@ from .output import (
 )
 
 
-def simulate(config: str | Path | ParameterSet | None = None,
-             plan: str | Path | MotionPlan = "paper", *, slope_percent: float | None = None,
-             pretension_kN: float | None = None, dt: float = DEFAULT_DT,
-             duration: float | None = None, **overrides: float) -> SimulationResult:
+def simulate(config: str | Path | Mapping | ParameterSet | None = None,
+             plan: str | Path | MotionPlan | None = None, *,
+             slope_percent: float | None = None, pretension_kN: float | None = None,
+             dt: float = DEFAULT_DT, duration: float | None = None,
+             **overrides: float) -> SimulationResult:
     """Simulate one crane operation.
 
     Parameters
     ----------
     config : str, path, mapping, ParameterSet or None
-        ``"paper"`` (default), ``"paper-fit"``, a TOML file of overrides, a mapping of
-        the same (``{"base": "paper-fit", "site": {"slope_percent": 70}}``), or a set.
+        ``"paper"`` (default), ``"paper-fit"``, a config (site) file, a mapping of the
+        same (``{"base": "paper-fit", "site": {"slope_percent": 70}}``), or a set. A
+        file's or mapping's ``[task]`` sets the plan and the horizon, as on the command
+        line (over many cycles: ``anchorsim simulate --config``, or
+        ``model.simulation.simulate_cycles``).
     plan : str, path, MotionPlan or None
-        ``"paper"`` (default; also None), ``"idle"``, a plan file, or a plan.
+        ``"paper"``, ``"idle"``, a plan file, or a plan; None: the config's task plan,
+        else ``"paper"``.
     slope_percent, pretension_kN : float, optional
         Shortcuts for the two most changed inputs [%], [kN].
     dt : float
         RK4 step [s].
     duration : float, optional
-        Simulated time [s] (default: the plan's).
+        Simulated time [s] (default: the config's task, its cycle and settling time, else
+        the plan's).
     **overrides : float
         Any other parameter by its name (e.g. ``rope_length_m=40``).
 
@@ -53,43 +59,55 @@ def simulate(config: str | Path | ParameterSet | None = None,
         ``.time`` [s], ``.frame()`` (units in the column names), ``.summary()``,
         ``.plot()``.
     """
-    from anchorsim.model.parameters import load_parameters
-
-    params = config if isinstance(config, ParameterSet) else load_parameters(config)
+    run, motion, horizon = _task(config, plan, duration)
+    if horizon.cycles is not None:
+        raise ParameterError(
+            f"the config's [task] has cycles = {horizon.cycles}: one SimulationResult is one "
+            "operation; run the cycles with `anchorsim simulate --config` or "
+            "model.simulation.simulate_cycles")
     changes = {k: v for k, v in (("slope_percent", slope_percent),
                                  ("pretension_kN", pretension_kN)) if v is not None}
     changes.update(overrides)
-    if changes:
-        params = params.replace(source="Python API", **changes)
-    return _simulate(params, plan if isinstance(plan, MotionPlan)
-                     else load_plan("paper" if plan is None else plan),
-                     dt=dt, duration=duration)
+    params = run.params.replace(source="Python API", **changes) if changes else run.params
+    return _simulate(params, motion, dt=dt,
+                     duration=horizon.duration_s(motion) if run.has_task or duration
+                     is not None else None)
 
 
-def sweep(axes: dict[str, str | float], config: str | Path | ParameterSet | None = None,
-          plan: str | Path | MotionPlan = "paper", *, workers: int | None = 1,
+def _task(config: Any, plan: Any, duration: float | None):
+    """The run a Python API call names: its config (a name, a file, a mapping or a set),
+    the plan (given, else the task's) and the horizon (``config.command_horizon``)."""
+    from .config import RunConfig, command_horizon, load_run_config
+
+    run = RunConfig(config) if isinstance(config, ParameterSet) else load_run_config(config)
+    motion = (plan if isinstance(plan, MotionPlan) else load_plan(plan) if plan is not None
+              else run.plan if isinstance(run.plan, MotionPlan) else load_plan(run.plan))
+    return run, motion, command_horizon(run, plan=motion, duration=duration)
+
+
+def sweep(axes: dict[str, str | float], config: str | Path | Mapping | ParameterSet | None = None,
+          plan: str | Path | MotionPlan | None = None, *, workers: int | None = 1,
           scheduler: str | None = None, out_dir: str | Path | None = None, dt: float = DEFAULT_DT,
           duration: float | None = None, requirements: Requirements | None = None):
     """Simulate every combination of parameter values.
 
     ``axes`` maps parameter names to ``"START:STOP:STEP"`` strings (STOP included) or single
-    values, e.g. ``{"slope_percent": "50:100:5"}``. ``workers=1`` runs in this process;
-    ``None`` starts a local Dask cluster with one process per core; ``scheduler`` uses an
-    existing Dask scheduler. Returns a ``SweepResult`` (``.table`` with every point judged
-    by ``requirements``: ``safe``, ``limiting``; ``.knees``, ``.plot()``); with ``out_dir``
-    the rows also stream to ``sweep.csv`` there (resumable).
+    values, e.g. ``{"slope_percent": "50:100:5"}``. ``config`` and ``plan`` as in
+    ``simulate`` (a config's task sets the plan and the horizon, its cycles included).
+    ``workers=1`` runs in this process; ``None`` starts a local Dask cluster with one
+    process per core; ``scheduler`` uses an existing Dask scheduler. Returns a
+    ``SweepResult`` (``.table`` with every point judged by ``requirements``, default the
+    config's: ``safe``, ``limiting``; ``.knees``, ``.plot()``); with ``out_dir`` the rows
+    also stream to ``sweep.csv`` there (resumable).
     """
-    from anchorsim.model.parameters import load_parameters
-
     from .sweeps import parse_axis, run_sweep
 
-    params = config if isinstance(config, ParameterSet) else load_parameters(config)
+    run, motion, horizon = _task(config, plan, duration)
     parsed = [parse_axis(k, str(v)) for k, v in axes.items()]
-    return run_sweep(parsed, params, plan if isinstance(plan, MotionPlan)
-                     else load_plan("paper" if plan is None else plan),
-                     out_dir=Path(out_dir) if out_dir else None, dt=dt, duration=duration,
+    return run_sweep(parsed, run.params, motion,
+                     out_dir=Path(out_dir) if out_dir else None, dt=dt, duration=horizon,
                      workers=workers, scheduler=scheduler, plots=out_dir is not None,
-                     requirements=requirements)
+                     requirements=requirements or run.requirements)
 
 
 def optimize(site: str | Path | None = None, config: str | None = None, *,
@@ -207,7 +225,7 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
                          progress=lambda d, n: progress(d, n))  # checked before the work
     n_steps, pause = legs.total_steps, legs.pause_s
     pieces = ((p.cycle, p.result) for p in legs)
-    every = max(1, round(1.0 / (csv_rate * dt)))
+    every = max(1, round(min(1.0 / (csv_rate * dt), n_steps)))  # at least the first row
     columns = 110  # the table's columns, about
     check_free_space(out_dir.parent, n_steps * columns * DISK_BYTES_PER_VALUE * (1 + 1.5 / every),
                      f"a run of {n_steps} steps")

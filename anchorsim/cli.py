@@ -300,9 +300,11 @@ def simulate(config: str | None, plan_name: str, slope: float | None,
 
     run = _run_config(config)
     params = _parameters(run.params, slope, pretension, winch)
-    horizon = command_horizon(run, duration=duration, cycles=cycles, pause_s=pause_s,
+    motion = _plan(plan_name, run)
+    horizon = command_horizon(run, plan=motion, duration=duration, cycles=cycles,
+                              pause_s=pause_s,
                               back=load_plan(return_plan) if return_plan else None)
-    run_simulation(params, plan_name or run.plan, dt=dt, horizon=horizon, out_dir=out_dir,
+    run_simulation(params, motion, dt=dt, horizon=horizon, out_dir=out_dir,
                    plots=not no_plots, csv_rate=csv_rate, requirements=requirements,
                    fail_unsafe=fail_unsafe, echo=click.echo)
 
@@ -379,7 +381,7 @@ def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
 
     run = _run_config(config)
     params, motion = run.params, _plan(plan_name, run)
-    horizon = command_horizon(run, duration=duration)
+    horizon = command_horizon(run, plan=motion, duration=duration)
     with progress_bar("sweep", "point") as progress:
         res = run_sweep(parsed, params, motion, out_dir=out_dir, dt=dt, duration=horizon,
                         workers=workers, scheduler=scheduler, progress=progress,
@@ -429,7 +431,8 @@ def envelope(config: str | None, plan_name: str, slopes: str,
     params, motion = run.params, _plan(plan_name, run)
     run_envelope(params, motion, requirements, parse_axis("slope_percent", slopes),
                  parse_axis("pretension_kN", pretensions), out_dir=out_dir, dt=dt,
-                 duration=command_horizon(run, duration=duration), workers=workers,
+                 duration=command_horizon(run, plan=motion, duration=duration),
+                 workers=workers,
                  scheduler=scheduler,
                  with_map=not no_map, plots=not no_plots, echo=click.echo)
 
@@ -484,6 +487,13 @@ def optimize(site_file: Path | None, config: str | None, pretension_only: bool,
 
 
 def _terminate(signum: int, frame: object) -> None:
+    # As Ctrl-C: a second TERM or HUP while the run unwinds (removing its temporaries) is
+    # ignored instead of breaking the clean-up.
+    import signal
+
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        with contextlib.suppress(ValueError, OSError):
+            signal.signal(sig, signal.SIG_IGN)
     raise SystemExit(128 + signum)
 
 

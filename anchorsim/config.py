@@ -9,6 +9,7 @@ the plan, the horizon and the requirements; ``optimize`` takes the whole site
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,7 +21,7 @@ from anchorsim.model.parameters import (
     builtin_names,
     load_parameters,
 )
-from anchorsim.optimize.site import load_site
+from anchorsim.optimize.site import load_site, site_from_mapping
 from anchorsim.trajectories import MotionPlan, load_plan
 
 DEFAULT_PLAN = "paper"
@@ -58,25 +59,30 @@ class RunConfig:
                                        else load_plan(self.plan))
 
 
-def load_run_config(config: str | Path | None) -> RunConfig:
+def load_run_config(config: str | Path | Mapping | None) -> RunConfig:
     """The run ``config`` names: a built-in parameter set or a TOML file (``None``: the
     paper's set), validated as a site (errors name the file and the place)."""
-    if not is_config_file(config):
+    if isinstance(config, Mapping):  # the Python API: a parsed config (paths: cwd)
+        site = site_from_mapping(dict(config), source="mapping", base_dir=Path.cwd())
+    elif not is_config_file(config):
         return RunConfig(load_parameters(config))
-    site = load_site(Path(str(config)))
+    else:
+        site = load_site(Path(str(config)))
     if not site.has_task:
         return RunConfig(site.params, DEFAULT_PLAN, site.requirements, source=str(config))
     return RunConfig(site.params, site.baseline, site.requirements, site.horizon,
                      source=str(config), has_task=True)
 
 
-def command_horizon(run: RunConfig, *, duration: float | None = None,
-                    cycles: int | None = None, pause_s: float | None = None,
-                    back: MotionPlan | None = None) -> Horizon:
+def command_horizon(run: RunConfig, *, plan: MotionPlan | None = None,
+                    duration: float | None = None, cycles: int | None = None,
+                    pause_s: float | None = None, back: MotionPlan | None = None) -> Horizon:
     """The one horizon of every command (simulate, sweep, envelope; the optimiser reads
     the site's ``Site.horizon``): the config's task, with the command line's options.
 
-    ``duration`` replaces the task's cycle and settling time (one operation that long);
+    ``plan`` is the plan the command runs (a cycle time ending before its moves is
+    refused); ``duration`` replaces the task's cycle and settling time (one operation that
+    long);
     ``cycles`` and ``pause_s`` replace the task's. A command line that contradicts the
     file is refused, never half honoured: ``duration`` with cycles (the file's or the
     command line's), a pause or a way back without cycles.
@@ -94,6 +100,11 @@ def command_horizon(run: RunConfig, *, duration: float | None = None,
         if pause_s is not None or back is not None:
             raise ParameterError("--pause-s and --return-plan go with cycles")
         return Horizon(leg_s=duration)
+    if plan is not None and task.leg_s is not None and task.leg_s + 1e-9 < plan.moves_end_time:
+        raise ParameterError(
+            f"the config's [task] cycle_time_s = {task.leg_s:g} s{where} ends before the moves "
+            f"of plan '{plan.name}' do ({plan.moves_end_time:g} s): give a plan that fits the "
+            "cycle, a longer cycle time, or --duration")
     count = task.cycles if cycles is None else cycles
     if count is None:
         if pause_s is not None or back is not None:

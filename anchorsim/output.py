@@ -13,6 +13,7 @@ import math
 import os
 import platform
 import shutil
+import stat
 import sys
 import tempfile
 import time
@@ -59,8 +60,8 @@ def _sweep_stale_temporaries(out: Path) -> None:
     whose run no longer holds their lock (a lock dies with its process, however it
     ended), never a live run's however long it has been running."""
     now = time.time()
-    legacy = (f".{out.name}.tmp-*", f".{out.name}.old-*")  # names of earlier versions
-    for pattern in (f"{TMP_PREFIX}*", f"{OLD_PREFIX}*", *legacy):
+    # Only this tool's own names: a user's hidden folder beside --out is never touched.
+    for pattern in (f"{TMP_PREFIX}*", f"{OLD_PREFIX}*"):
         for d in out.parent.glob(pattern):
             with contextlib.suppress(OSError):
                 if not d.is_dir() or d.is_symlink() or now - d.stat().st_mtime < YOUNG_S:
@@ -74,6 +75,11 @@ def _sweep_stale_temporaries(out: Path) -> None:
 
 
 _HELD: dict[Path, list[int]] = {}  # folder claims of this process: [descriptor, depth]
+
+
+def _real(out: Path) -> Path:
+    """``out`` with every link resolved (the folder a link names is what is written)."""
+    return Path(os.path.realpath(out))
 
 
 def _lock_path(out: Path) -> Path:
@@ -92,7 +98,7 @@ def claim_output_dir(out: str | Path, kind: str | None = None, in_place: bool = 
 
     out = Path(out)
     check_output_dir(out, kind, in_place)
-    key = out.absolute()
+    key = _real(out)  # a link to the folder is the same folder
     if key in _HELD:
         _HELD[key][1] += 1
         try:
@@ -100,8 +106,8 @@ def claim_output_dir(out: str | Path, kind: str | None = None, in_place: bool = 
         finally:
             _HELD[key][1] -= 1
         return
-    out.absolute().parent.mkdir(parents=True, exist_ok=True)
-    lock = _lock_path(out.absolute())
+    key.parent.mkdir(parents=True, exist_ok=True)
+    lock = _lock_path(key)
     while True:
         fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o600)
         if not _try_lock(fd):
@@ -154,6 +160,10 @@ def check_output_dir(out: str | Path, kind: str | None = None, in_place: bool = 
     from .errors import OutputFolderError
 
     out = Path(out)
+    for part in out.absolute().parts:  # before anything asks the system about the path
+        if len(part.encode("utf-8", "surrogateescape")) > 255:
+            raise OutputFolderError(f"--out: the name '{part[:40]}...' is longer than the "
+                                    "255 bytes a folder's name may have")
     if out.exists() and not out.is_dir():
         raise OutputFolderError(f"--out {out} exists and is not a folder")
     parent = out.absolute().parent
@@ -187,6 +197,11 @@ def check_output_dir(out: str | Path, kind: str | None = None, in_place: bool = 
         if not os.access(out, os.W_OK | os.X_OK):
             raise OutputFolderError(f"--out {out} is write-protected: the earlier result "
                                     "there cannot be replaced; choose another folder")
+        st, up = out.stat(), _real(out).parent.stat()
+        if up.st_mode & stat.S_ISVTX and os.geteuid() not in (0, st.st_uid, up.st_uid):
+            raise OutputFolderError(f"--out {out} belongs to another user in a shared "
+                                    "folder (sticky, like /tmp): only they can replace it; "
+                                    "choose another folder")
     if out.is_dir() and not _is_result_folder(out):
         foreign = sorted(e.name for e in out.iterdir())[:3]
         raise OutputFolderError(
@@ -230,8 +245,8 @@ def atomic_output_dir(out: str | Path, kind: str | None = None) -> Iterator[Path
     but a result of this tool, or one another run is writing, is refused
     (``OutputFolderError``) before anything is computed into it.
     """
-    out = Path(out)
     with claim_output_dir(out, kind):
+        out = _real(Path(out))  # a link to a result folder: that folder is replaced
         out.parent.mkdir(parents=True, exist_ok=True)
         _sweep_stale_temporaries(out)
         tmp = Path(tempfile.mkdtemp(prefix=TMP_PREFIX, dir=out.parent))

@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import hashlib
+import io
 import itertools
 import json
 import math
@@ -221,6 +222,9 @@ def run_sweep(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan, *,
     """Run the sweep (see module docstring); ``workers=1`` runs serially in-process.
     Every row is judged (``requirements``, default ``Requirements()``): columns ``safe``,
     ``limiting``, ``failed``, ``wheel_lift_off``."""
+    from anchorsim.model.simulation import check_horizon
+
+    check_horizon(plan, as_horizon(duration), dt)  # an input error, not a failed point
     points = sweep_points(axes)
     names = [a.name for a in axes]
     columns = [*names, *METRICS, "computed", "error", "elapsed_s"]
@@ -307,7 +311,7 @@ def _resumable_rows(out_dir: Path, meta: Path, csv_path: Path, definition: dict[
         raise ParameterError(f"{out_dir} holds a different sweep (other axes, parameters, "
                              f"plan or step); {what_to_do}")
     try:
-        prev = pd.read_csv(csv_path)
+        prev = _read_rows(csv_path)
     except (OSError, UnicodeDecodeError, pd.errors.ParserError,
             pd.errors.EmptyDataError) as exc:
         raise ParameterError(f"{csv_path} is not a readable sweep table ({exc}); "
@@ -325,6 +329,27 @@ def _resumable_rows(out_dir: Path, meta: Path, csv_path: Path, definition: dict[
         for m in METRICS:
             r[m] = _as_value(r.get(m))
     return rows
+
+
+def _read_rows(csv_path: Path) -> pd.DataFrame:
+    """sweep.csv as written, less the lines that are not whole rows: one with more or fewer
+    cells than the header, and a last line torn inside a quoted cell (a killed run's
+    append), which are recomputed."""
+    text = csv_path.read_text(encoding="utf-8-sig")
+    lines = text.splitlines(keepends=True)
+    rows = list(csv.reader(lines[:1]))
+    if not rows:
+        raise pd.errors.EmptyDataError("no header")
+    width = len(rows[0])
+    kept = [lines[0]]
+    for line in lines[1:]:
+        try:
+            cells = next(csv.reader([line], strict=True), [])
+        except csv.Error:  # torn inside a quoted cell
+            continue
+        if len(cells) == width:
+            kept.append(line if line.endswith("\n") else line + "\n")
+    return pd.read_csv(io.StringIO("".join(kept)))
 
 
 def _as_value(v: Any) -> Any:
@@ -400,7 +425,8 @@ def _run_dask(todo: list[dict[str, float]], params: ParameterSet, plan: MotionPl
         n = workers or os.cpu_count() or 1
         with _children_ignore_ctrl_c():
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.ERROR)
+                                   dashboard_address=None, silence_logs=logging.ERROR,
+                                   preload=["anchorsim._dask_worker"])
         client = Client(cluster)
     futures = []
     try:
@@ -427,9 +453,10 @@ def _run_dask(todo: list[dict[str, float]], params: ParameterSet, plan: MotionPl
 @contextlib.contextmanager
 def _children_ignore_ctrl_c() -> Iterator[None]:
     """Worker processes started in here ignore the terminal's Ctrl-C, which reaches the
-    whole foreground process group (an ignored signal stays ignored in a child, and
-    Python then installs no KeyboardInterrupt): this process stops them itself, without
-    their tracebacks. SIGINT is ignored only while they start, then restored."""
+    whole foreground process group (an ignored signal stays ignored across exec, and
+    Python then installs no KeyboardInterrupt; ``anchorsim._dask_worker`` keeps it so
+    in each worker): this process stops them itself, without their tracebacks. The price:
+    a Ctrl-C while the workers start (a few seconds) is ignored too."""
     try:
         previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     except ValueError:  # not the main thread: leave it

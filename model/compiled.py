@@ -77,7 +77,9 @@ def trusted(path: Path) -> str | None:
         return f"{path}: {exc.strerror}"
     if path.suffix == ".so" and not stat.S_ISREG(st.st_mode):
         return f"{path} is not a regular file"
-    for p in (path, *path.absolute().parents):
+    real = path.resolve()  # a link's own folders count, and so do its target's
+    chain = dict.fromkeys((path, *path.absolute().parents, real, *real.parents))
+    for p in chain:
         try:
             st = p.stat()
         except OSError as exc:
@@ -85,7 +87,7 @@ def trusted(path: Path) -> str | None:
         if st.st_uid not in (uid, 0):
             return f"{p} belongs to another user (uid {st.st_uid})"
         others_write = st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
-        if others_write and not (p != path and st.st_mode & stat.S_ISVTX):
+        if others_write and not (p not in (path, real) and st.st_mode & stat.S_ISVTX):
             return f"{p} is writable by others (mode {stat.S_IMODE(st.st_mode):o})"
     return None
 

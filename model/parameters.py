@@ -13,6 +13,7 @@ import difflib
 import functools
 import math
 import numbers
+import stat
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -249,6 +250,12 @@ class ParameterSet:
             elif isinstance(v, bool) or not isinstance(v, numbers.Real):
                 raise ParameterError(f"{name or self.name}: '{k}' must be a number [{d.unit}], "
                                      f"got {type(v).__name__} {v!r}")
+            else:
+                try:
+                    float(v)
+                except OverflowError:
+                    raise ParameterError(f"{name or self.name}: '{k}' = {str(v)[:12]}... is "
+                                         f"not a finite number [{d.unit}]") from None
         values = {**self.values, **{k: v if DEFINITION_BY_KEY[k].choices else float(v)
                                     for k, v in changes.items()}}
         sources = {**self.sources, **dict.fromkeys(changes, source)}
@@ -392,6 +399,9 @@ def builtin(name: str) -> ParameterSet:
 SITE_TABLES: tuple[str, ...] = ("requirements", "optimize", "task", "links")
 
 
+MAX_TOML_BYTES = 10 * 2**20
+
+
 def read_toml(path: str | Path) -> dict[str, Any]:
     """The parsed TOML file at ``path`` (a fresh copy: callers may change it); a file is
     read and parsed once per content (keyed by path, size and modification time), however
@@ -401,6 +411,11 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         st = path.stat()
     except OSError as exc:
         raise ParameterError(f"{path}: cannot read ({exc.strerror})") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise ParameterError(f"{path}: not a regular file (a config is a TOML file)")
+    if st.st_size > MAX_TOML_BYTES:
+        raise ParameterError(f"{path}: {st.st_size} bytes is not a config file (at most "
+                             f"{MAX_TOML_BYTES} bytes)")
     return copy.deepcopy(_parsed(path.resolve(), st.st_size, st.st_mtime_ns))
 
 
@@ -412,6 +427,9 @@ def _parsed(path: Path, size: int, mtime_ns: int) -> dict[str, Any]:
         raise ParameterError(f"{path}: not valid TOML ({exc})") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ParameterError(f"{path}: cannot read ({exc})") from None
+
+
+MAX_BASE_DEPTH = 64  # files a config may build on through 'base', one on another
 
 
 def load_parameters(config: str | Path | None = None, _seen: tuple[Path, ...] = ()
@@ -432,9 +450,12 @@ def load_parameters(config: str | Path | None = None, _seen: tuple[Path, ...] = 
         raise ParameterError(f"a config is a built-in set's name ({', '.join(builtin_names())}"
                              f"), a TOML file's path or a mapping, got "
                              f"{type(config).__name__} {config!r}")
-    if str(config) in builtin_names():
-        return builtin(str(config))
+    if isinstance(config, str) and config in builtin_names():  # a Path is always a file
+        return builtin(config)
     path = Path(config)
+    if len(_seen) >= MAX_BASE_DEPTH:
+        raise ParameterError(f"{path}: more than {MAX_BASE_DEPTH} files build on each other "
+                             "through 'base'")
     if not path.exists():
         raise ParameterError(
             f"'{config}' is neither a built-in parameter set ({', '.join(builtin_names())}) "
@@ -465,6 +486,9 @@ def parameters_from_mapping(data: Mapping[str, Any], source: str = "overrides",
                             _seen: tuple[Path, ...] = ()) -> ParameterSet:
     """Apply a parsed TOML mapping (flat or grouped) to its ``base`` set (a built-in name,
     or a file path relative to ``base_dir``)."""
+    bad = [k for k in data if not isinstance(k, str)]
+    if bad:
+        raise ParameterError(f"{source}: keys are names (text), got {bad[0]!r}")
     data = {k: v for k, v in data.items() if k not in SITE_TABLES}
     base = data.pop("base", "paper")
     if not isinstance(base, str):

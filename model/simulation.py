@@ -303,9 +303,18 @@ def memory_budget_bytes(whole_machine: bool = False) -> int:
     import resource
 
     limit = resource.getrlimit(resource.RLIMIT_AS)[0]
-    if limit != resource.RLIM_INFINITY:
-        total = min(total, limit)
-    return int(0.75 * total)
+    if limit != resource.RLIM_INFINITY:  # what is left of it: this process holds some
+        total = min(total, limit - _address_space_bytes())
+    return int(0.75 * max(total, 0))
+
+
+def _address_space_bytes() -> int:
+    """The address space this process holds now (what ``ulimit -v`` counts) [bytes]."""
+    try:
+        pages = int(open("/proc/self/statm").read().split()[0])
+        return pages * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return 0
 
 
 MAX_STEPS = 10**9  # steps of one run (28 hours at the paper's 0.1 ms)
@@ -504,6 +513,18 @@ def simulate_cycles(
     horizon = Horizon(leg_s, settle_s, cycles, 0.0 if pause_s is None else pause_s, back)
     return simulate_over(params, plan, horizon, dt=dt, segment_steps=segment_steps,
                          progress=progress, compile=compile)
+
+
+def check_horizon(plan: MotionPlan, horizon: Horizon, dt: float) -> int:
+    """The steps of ``plan`` over ``horizon`` at ``dt``, refused (``ParameterError``)
+    before any work when the step, the horizon or a leg cannot be run: what a sweep or an
+    envelope checks once, not per point."""
+    if not (_real(dt) and dt > 0):
+        raise ParameterError(f"time step must be a positive number of seconds, got {dt!r}")
+    if horizon.cycles is not None:
+        horizon.legs(plan)
+    return step_count(horizon.duration_s(plan), dt,
+                      "a run" if horizon.cycles is None else f"{horizon.cycles} cycles")
 
 
 def simulate_over(

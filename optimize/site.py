@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import difflib
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -46,6 +47,7 @@ from anchorsim.model import anchor_tree
 from anchorsim.model.horizon import Horizon
 from anchorsim.model.judge import Requirements
 from anchorsim.model.parameters import (
+    MAX_BASE_DEPTH,
     SITE_TABLES,
     ParameterError,
     ParameterSet,
@@ -164,7 +166,7 @@ class Site:
     name: str = "baseline"
     cycles: int | None = None  # [task] cycles: the plan there and back this many times
     pause_s: float | None = None  # [task] pause_s: at rest after each leg of a cycle
-    has_task: bool = False  # the file (or a file it builds on) has a [task] table
+    has_task: bool = False  # the file (or a file it builds on) has [task] or [links]
     horizon: Horizon = field(default_factory=Horizon)  # the task's, for every command
 
 
@@ -242,6 +244,9 @@ def site_tables(data: dict[str, Any], source: str, base_dir: Path | None = None,
             resolved = path.resolve()
             if resolved in _seen:
                 raise ParameterError(f"{path}: 'base' files refer to each other in a loop")
+            if len(_seen) >= MAX_BASE_DEPTH:
+                raise ParameterError(f"{path}: more than {MAX_BASE_DEPTH} files build on "
+                                     "each other through 'base'")
             merged = site_tables(read_toml(path), str(path), path.parent, (*_seen, resolved))
     for name, table in _own_site_tables(data, source, base_dir).items():
         into = merged.setdefault(name, {})
@@ -335,6 +340,14 @@ def load_site(path: str | Path | None, base: str | None = None) -> Site:
     """A site file, or the paper's baseline site (``base``: a parameter set name)."""
     if path is None:
         return baseline_site(base or "paper")
+    if isinstance(path, Mapping):  # the Python API: a parsed site file (paths: cwd)
+        data = dict(path)
+        if base is not None:
+            data.setdefault("base", base)
+        return site_from_mapping(data, source="mapping", base_dir=Path.cwd())
+    if not isinstance(path, str | Path):
+        raise ParameterError(f"a site is a site file's path or a mapping, got "
+                             f"{type(path).__name__} {path!r}")
     path = Path(path)
     if not path.is_file():
         raise ParameterError(f"{path}: no such site file")
@@ -445,7 +458,7 @@ def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None =
         requirements=req, time_step=time_step,
         rules=tuple(rules), anchor_capacity_source=capacity_source,
         name=Path(source).stem if base_dir is not None else source,
-        cycles=cycles, pause_s=pause, has_task=bool(tables.get("task")),
+        cycles=cycles, pause_s=pause, has_task="task" in tables or bool(given),
         horizon=Horizon(cycle if "cycle_time_s" in task else None, settle, cycles,
                         pause or 0.0),
     )

@@ -122,3 +122,19 @@ def test_an_unwritable_cache_compiles_into_a_private_folder_with_a_warning(
         f"anchorsim-cache-{os.getuid()}")  # unpredictable, never the shared name
     assert "cannot write the model cache" in caplog.text
     compiled._private_cache.cache_clear()
+
+
+def test_a_cache_reached_through_a_link_is_judged_by_its_real_folders(tmp_path, monkeypatch,
+                                                                      caplog):
+    shared = tmp_path / "ww"
+    shared.mkdir()
+    shared.chmod(0o777)  # others may replace what is in it
+    (shared / "cache").mkdir(mode=0o700)
+    link = tmp_path / "link"
+    link.symlink_to(shared / "cache")
+    monkeypatch.setenv("ANCHORSIM_CACHE", str(link))
+    compiled._private_cache.cache_clear()
+    with caplog.at_level(logging.WARNING, logger="anchorsim"):
+        folder = compiled._usable_cache()
+    assert folder != link and "writable by others" in caplog.text
+    compiled._private_cache.cache_clear()

@@ -220,3 +220,168 @@ def test_ctrl_c_in_a_parallel_sweep_says_one_line_and_resumes(tmp_path):
     assert len(lines) == 1 and "interrupted" in lines[0], err
     done = len(pd.read_csv(out / "sweep.csv"))
     assert 0 < done < 21 and math.isfinite(done)
+
+
+# --- found by the review of the change
+def test_links_without_a_task_table_are_the_task_in_every_command(tmp_path):
+    from anchorsim.config import load_run_config
+    from anchorsim.optimize import load_site
+
+    f = tmp_path / "lk.toml"
+    f.write_text('base = "paper-fit"\n[links.boom]\nstart_deg = 30\nend_deg = 30\n')
+    run, site = load_run_config(str(f)), load_site(f)
+    assert run.plan.links["boom"].start == pytest.approx(math.radians(30))
+    assert run.plan == site.baseline and run.horizon == site.horizon
+    f.write_text('base = "paper-fit"\n[task]\n')  # an empty [task] is a task: its defaults
+    assert load_run_config(str(f)).duration_s == pytest.approx(8.5 + 2.0)
+
+
+def test_a_base_file_named_like_a_built_in_set_is_the_file(tmp_path, monkeypatch):
+    from anchorsim.config import load_run_config
+
+    (tmp_path / "paper").write_text('base = "paper-fit"\n[site]\nslope_percent = 80\n'
+                                    '[requirements]\nanchor_safety_factor = 5\n')
+    (tmp_path / "child.toml").write_text('base = "./paper"\n')
+    for cwd in (tmp_path, tmp_path.parent):
+        monkeypatch.chdir(cwd)
+        run = load_run_config(str(tmp_path / "child.toml"))
+        assert run.params["slope_percent"] == 80 and run.requirements.anchor_safety_factor == 5
+
+
+def test_a_deep_or_strange_base_is_refused_by_name(tmp_path):
+    from anchorsim.config import load_run_config
+
+    (tmp_path / "f0.toml").write_text('base = "paper-fit"\n')
+    for i in range(1, 80):
+        (tmp_path / f"f{i}.toml").write_text(f'base = "f{i - 1}.toml"\n')
+    assert load_run_config(str(tmp_path / "f40.toml")).params.name == "f40"
+    with pytest.raises(ParameterError, match="build on each other"):
+        load_run_config(str(tmp_path / "f79.toml"))
+    (tmp_path / "z.toml").write_text('base = "/dev/zero"\n')
+    with pytest.raises(ParameterError, match="not a regular file"):
+        load_run_config(str(tmp_path / "z.toml"))
+
+
+def test_a_plan_longer_than_the_files_cycle_is_refused_in_every_command(tmp_path, capsys):
+    f = tmp_path / "o.toml"
+    f.write_text('[task]\nplan = "idle"\ncycle_time_s = 0.6\nsettle_time_s = 0.3\n')
+    for cmd in (["simulate"], ["sweep", "slope_percent", "50", "--workers", "1"]):
+        _refused(capsys, [*cmd, "--config", str(f), "--plan", "paper", "--no-plots",
+                          "--out", str(tmp_path / "o")], "ends before the moves")
+
+
+def test_the_users_own_hidden_folders_beside_out_are_never_touched(tmp_path):
+    from anchorsim.output import atomic_output_dir
+
+    mine = [tmp_path / ".res.old-backup", tmp_path / ".res.tmp-mine"]
+    past = time.time() - 7200
+    for d in mine:
+        d.mkdir()
+        (d / "data.txt").write_text("precious")
+        os.utime(d, (past, past))
+    with atomic_output_dir(tmp_path / "res") as tmp:
+        (tmp / "summary.json").write_text("{}")
+    assert all((d / "data.txt").read_text() == "precious" for d in mine)
+
+
+def test_one_writer_per_folder_through_a_link_too(tmp_path, capsys):
+    from anchorsim.output import claim_output_dir
+
+    (tmp_path / "S").mkdir()
+    (tmp_path / "L").symlink_to(tmp_path / "S")
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import sys, time\nfrom anchorsim.output import "
+         "claim_output_dir\nwith claim_output_dir(sys.argv[1]):\n    print('holding', "
+         "flush=True)\n    time.sleep(30)\n", str(tmp_path / "S")],
+        stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "holding"
+        with pytest.raises(Exception, match="another anchorsim run is writing"), \
+                claim_output_dir(tmp_path / "L"):
+            pass
+    finally:
+        holder.kill()
+        holder.wait()
+
+
+@pytest.mark.parametrize("name", ["a" * 256, "é" * 200])
+def test_an_out_name_too_long_for_the_system_is_refused_by_name(tmp_path, capsys, name):
+    _refused(capsys, ["simulate", *QUICK, "--out", str(tmp_path / name)], "255 bytes")
+
+
+def test_a_csv_rate_that_overflows_keeps_the_first_and_last_rows(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main(["simulate", *QUICK, "--csv-rate", "1e-320", "--out", str(out)]) == EXIT_OK
+    assert list(pd.read_csv(out / "timeseries.csv")["time_s"]) == [0.0, 0.1]
+
+
+@pytest.mark.parametrize("cmd", [["sweep", "slope_percent", "50", "--workers", "1"],
+                                 ["envelope", "--slopes", "50:50:5", "--no-map"]])
+@pytest.mark.parametrize("bad", [["--duration", "1e305"], ["--dt", "1e-320"]])
+def test_a_sweep_or_envelope_over_an_impossible_horizon_is_bad_input(tmp_path, capsys, cmd,
+                                                                     bad):
+    _refused(capsys, [*cmd, "--plan", "idle", *bad, "--no-plots", "--out",
+                      str(tmp_path / "o")], "steps")
+
+
+def test_a_torn_quoted_last_row_or_an_extra_cell_is_recomputed(tmp_path):
+    from anchorsim import sweeps as sw
+    from anchorsim.trajectories import load_plan
+
+    axes = [sw.parse_axis("pretension_kN", "80:90:5")]  # 90 kN: above the rated pull
+    params, plan = load_parameters("paper-fit"), load_plan("idle")
+
+    def run():
+        return sw.run_sweep(axes, params, plan, out_dir=tmp_path, duration=0.01, dt=5e-4,
+                            workers=1, plots=False)
+
+    first = run()
+    csv = tmp_path / "sweep.csv"
+    lines = csv.read_text().splitlines()
+    lines[1] += ",extra"
+    quoted = next(i for i, line in enumerate(lines) if '"' in line)
+    lines[quoted] = lines[quoted][: lines[quoted].index('"') + 12]  # torn in the quote
+    csv.write_text("\n".join(lines))
+    again = run()
+    pd.testing.assert_frame_equal(again.table.drop(columns="elapsed_s"),
+                                  first.table.drop(columns="elapsed_s"))
+
+
+def test_the_python_api_reads_a_files_task_and_a_mappings_tables(tmp_path):
+    from anchorsim import api
+
+    f = tmp_path / "o.toml"
+    f.write_text('base = "paper-fit"\n[task]\nplan = "idle"\ncycle_time_s = 0.3\n'
+                 'settle_time_s = 0.2\n')
+    res = api.simulate(str(f), dt=5e-4)
+    assert res.plan.name == "idle" and res.time[-1] == pytest.approx(0.5)
+    with pytest.raises(ParameterError, match=r"\[task\] must be a table"):
+        api.simulate({"base": "paper-fit", "task": 5})
+    with pytest.raises(ParameterError, match="keys are names"):
+        api.simulate({1: 2})
+    with pytest.raises(ParameterError, match="not a finite number"):
+        api.simulate("paper-fit", "idle", slope_percent=10**400)
+    (tmp_path / "c.toml").write_text(f.read_text() + "cycles = 2\n")
+    with pytest.raises(ParameterError, match="cycles = 2"):
+        api.simulate(str(tmp_path / "c.toml"))
+
+
+def test_the_optimise_function_survives_its_subpackage():
+    import anchorsim
+    import anchorsim.optimize.nlp  # noqa: F401  (the import that once rebound the name)
+
+    assert callable(anchorsim.optimize) and anchorsim.optimize.__module__ == "anchorsim.api"
+
+
+def test_the_optimisers_memory_budget_leaves_what_the_process_holds(monkeypatch):
+    import resource
+
+    from anchorsim.model import simulation
+
+    monkeypatch.delenv("ANCHORSIM_MEMORY_GB", raising=False)
+    held = simulation._address_space_bytes()
+    assert held > 50 * 2**20  # numpy, casadi and the model are in the address space
+    limit = held + 2 * 2**30
+    monkeypatch.setattr(resource, "getrlimit", lambda which: (limit, limit))
+    assert simulation.memory_budget_bytes(whole_machine=True) == pytest.approx(
+        0.75 * 2 * 2**30, rel=0.05)
