@@ -368,7 +368,7 @@ def test_the_python_api_reads_a_files_task_and_a_mappings_tables(tmp_path):
 
 def test_the_optimise_function_survives_its_subpackage():
     import anchorsim
-    import anchorsim.optimize.nlp  # noqa: F401  (the import that once rebound the name)
+    import anchorsim.optimize.nlp
 
     assert callable(anchorsim.optimize) and anchorsim.optimize.__module__ == "anchorsim.api"
 
