@@ -30,7 +30,7 @@ def test_a_folder_with_other_files_is_refused_and_left_alone(tmp_path, capsys):
 
 def test_stale_temporaries_of_a_killed_run_are_swept_away(tmp_path):
     out = tmp_path / "run"
-    stale, fresh = tmp_path / ".run.tmp-old", tmp_path / ".run.tmp-new"
+    stale, fresh = tmp_path / ".anchorsim-tmp-old", tmp_path / ".anchorsim-tmp-new"
     for d in (stale, fresh):
         d.mkdir()
         (d / "big.parquet").write_bytes(b"0" * 1000)
