@@ -49,7 +49,8 @@ def simulate(config: str | Path | Mapping | ParameterSet | None = None,
         RK4 step [s].
     duration : float, optional
         Simulated time [s] (default: the config's task, its cycle and settling time, else
-        the plan's).
+        the plan's duration and the default settling time after it, 2 s: what every
+        command judges).
     **overrides : float
         Any other parameter by its name (e.g. ``rope_length_m=40``).
 
@@ -69,9 +70,7 @@ def simulate(config: str | Path | Mapping | ParameterSet | None = None,
                                  ("pretension_kN", pretension_kN)) if v is not None}
     changes.update(overrides)
     params = run.params.replace(source="Python API", **changes) if changes else run.params
-    return _simulate(params, motion, dt=dt,
-                     duration=horizon.duration_s(motion) if run.has_task or duration
-                     is not None else None)
+    return _simulate(params, motion, dt=dt, duration=horizon.duration_s(motion))
 
 
 def _task(config: Any, plan: Any, duration: float | None):

@@ -288,7 +288,8 @@ def simulate(config: str | None, plan_name: str, slope: float | None,
              pause_s: float | None, return_plan: str | None, requirements) -> None:
     """Simulate one crane operation: rope tension, margins, displacements, wheel loads.
 
-    With no options: the paper's baseline (Tab. 1 parameters, Tab. 2 motion, 0.1 ms).
+    With no options: the paper's baseline (Tab. 1 parameters, Tab. 2 motion and 2 s of
+    settling after it, 0.1 ms).
     Writes DIR/timeseries.parquet (every step), DIR/timeseries.csv (at --csv-rate),
     DIR/summary.json (key figures, Tab. 3 beside the paper, all inputs, version) and the
     plots of the paper's Fig. 2, 3, S3-S5 and S6.

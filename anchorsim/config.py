@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from anchorsim.model.horizon import Horizon
+from anchorsim.model.horizon import DEFAULT_SETTLE_S, Horizon
 from anchorsim.model.judge import Requirements
 from anchorsim.model.parameters import (
     ParameterError,
@@ -40,21 +40,20 @@ class RunConfig:
         The file's ``[requirements]`` (and its bases'), else the defaults.
     horizon : model.horizon.Horizon
         The task's (its cycle time, settling, cycles and pause), else the plan's own
-        duration: what every command judges (``command_horizon``).
+        duration and the default settling time after it (``DEFAULT_SETTLE_S``, as the
+        optimiser's): what every command judges (``command_horizon``).
     """
 
     params: ParameterSet
     plan: MotionPlan | str = DEFAULT_PLAN
     requirements: Requirements = field(default_factory=Requirements)
-    horizon: Horizon = field(default_factory=Horizon)
+    horizon: Horizon = field(default_factory=lambda: Horizon(settle_s=DEFAULT_SETTLE_S))
     source: str | None = None  # the config file, to name in messages
     has_task: bool = False
 
     @property
-    def duration_s(self) -> float | None:
-        """The task's horizon [s] (None: no task, the plan's own duration)."""
-        if not self.has_task:
-            return None
+    def duration_s(self) -> float:
+        """The horizon [s]."""
         return self.horizon.duration_s(self.plan if isinstance(self.plan, MotionPlan)
                                        else load_plan(self.plan))
 
@@ -68,8 +67,9 @@ def load_run_config(config: str | Path | Mapping | None) -> RunConfig:
         return RunConfig(load_parameters(config))
     else:
         site = load_site(Path(str(config)))
-    if not site.has_task:
-        return RunConfig(site.params, DEFAULT_PLAN, site.requirements, source=str(config))
+    if not site.has_task:  # the plan's duration and the default settling (site.horizon)
+        return RunConfig(site.params, DEFAULT_PLAN, site.requirements, site.horizon,
+                         source=str(config))
     return RunConfig(site.params, site.baseline, site.requirements, site.horizon,
                      source=str(config), has_task=True)
 

@@ -12,6 +12,10 @@ from anchorsim.trajectories import MotionPlan, mirrored
 
 from .parameters import ParameterError
 
+# [s] the crane at rest after the last move, judged too, where a task names no settling
+# time ([task] settle_time_s): the machine and the log still sway (docs/model.md).
+DEFAULT_SETTLE_S = 2.0
+
 
 @dataclass(frozen=True)
 class Horizon:
@@ -108,4 +112,4 @@ def as_horizon(duration: float | Horizon | None) -> Horizon:
     return Horizon(leg_s=duration)
 
 
-__all__ = ["Horizon", "as_horizon"]
+__all__ = ["DEFAULT_SETTLE_S", "Horizon", "as_horizon"]

@@ -44,7 +44,7 @@ from pathlib import Path
 from typing import Any
 
 from anchorsim.model import anchor_tree
-from anchorsim.model.horizon import Horizon
+from anchorsim.model.horizon import DEFAULT_SETTLE_S, Horizon
 from anchorsim.model.judge import Requirements
 from anchorsim.model.parameters import (
     MAX_BASE_DEPTH,
@@ -158,7 +158,7 @@ class Site:
     baseline: MotionPlan
     cycle_time: float
     pretension_range_kN: tuple[float, float]
-    settle_time: float = 2.0
+    settle_time: float = DEFAULT_SETTLE_S
     requirements: Requirements = field(default_factory=Requirements)
     time_step: float = 5e-4  # [s] the optimiser's RK4 step (checked against its bound)
     rules: tuple[Rule, ...] = field(default_factory=tuple)
@@ -434,7 +434,8 @@ def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None =
             f"plan '{baseline.name}' do ({baseline.moves_end_time:g} s): the cycle and the "
             "settling after it would cut the plan short; give a cycle time at least that "
             "long")
-    settle = _num(task.get("settle_time_s", 2.0), f"{source} [task] settle_time_s", 0.0, False)
+    settle = _num(task.get("settle_time_s", DEFAULT_SETTLE_S), f"{source} [task] settle_time_s",
+                  0.0, False)
     _check_reach(baseline, links, params, source)
     rules = []
     for i, r in enumerate(task.get("rule", [])):

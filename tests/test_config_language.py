@@ -92,5 +92,6 @@ def test_a_config_file_is_read_once_per_content_and_its_task_sets_the_run(tmp_pa
     f.write_text('base = "paper-fit"\n')  # new content: read again; no task, no horizon
     run = load_run_config(f)
     assert parameters._parsed.cache_info().misses == before + 2
-    assert run.duration_s is None and run.plan == "paper"
+    # no task: the plan's duration and the default settling, as the optimiser judges it
+    assert run.duration_s == pytest.approx(8.5 + 2.0) and run.plan == "paper"
     assert run.requirements.rope_safety_factor == 2.0

@@ -139,5 +139,5 @@ def test_fuzz_every_levels_tables_survive(tmp_path_factory, levels):
         t = expected["task"]
         assert run.duration_s == pytest.approx(t.get("cycle_time_s", 8.5)
                                                + t.get("settle_time_s", 2.0))
-    else:
-        assert run.duration_s is None
+    else:  # no task: the plan and the default settling, as the optimiser judges it
+        assert run.duration_s == pytest.approx(8.5 + 2.0)

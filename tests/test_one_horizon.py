@@ -183,3 +183,28 @@ def test_fuzz_simulate_and_sweep_agree_on_any_task(tmp_path_factory, cycles, set
     assert row["ground_slip_mm"] == pytest.approx(summary["ground_slip_mm"], rel=1e-5,
                                                   abs=1e-6)
     assert bool(row["safe"]) == summary["verdict"]["safe"]
+
+
+@pytest.mark.parametrize("config", ["paper-fit", "file without a task"])
+def test_without_a_task_every_command_judges_the_plan_and_the_default_settling(tmp_path,
+                                                                              config):
+    """A built-in set or a file without [task]: simulate, sweep and envelope judge the
+    plan's duration and the default settling time after it, as the optimiser does."""
+    from anchorsim.config import command_horizon, load_run_config
+    from anchorsim.model.horizon import DEFAULT_SETTLE_S
+    from anchorsim.optimize import load_site
+    from anchorsim.optimize.nlp import site_horizon
+    from anchorsim.trajectories import load_plan
+
+    if config != "paper-fit":
+        f = tmp_path / "machine.toml"
+        f.write_text('base = "paper-fit"\n[site]\nslope_percent = 60\n')
+        config, site = str(f), load_site(f)
+    else:
+        site = load_site(None, base=config)
+    run = load_run_config(config)
+    h = command_horizon(run, plan=load_plan("paper"))
+    assert h.duration_s(load_plan("paper")) == pytest.approx(8.5 + DEFAULT_SETTLE_S)
+    assert site_horizon(site).duration == pytest.approx(h.duration_s(load_plan("paper")))
+    # --duration replaces it: one operation that long, no settling added
+    assert command_horizon(run, duration=3.0).duration_s(load_plan("paper")) == 3.0
