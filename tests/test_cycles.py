@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from anchorsim.cli import EXIT_INPUT, EXIT_OK, main
+from anchorsim.model.horizon import DEFAULT_SETTLE_S
 from anchorsim.model.simulation import simulate, simulate_cycles
 from anchorsim.trajectories import dumps_plan, load_plan, mirrored
 
@@ -55,7 +56,9 @@ def test_the_summary_has_each_cycle_and_the_verdict_covers_them_all(tmp_path):
     assert cycles[-1]["cg_end_mm"] == pytest.approx(s["harvester_slide_mm"])
     assert min(c["rope_safety_factor_min"] for c in cycles) == pytest.approx(
         s["rope_safety_factor"]["min"])
-    assert s["duration_s"] == pytest.approx(4 * 0.4)
+    # two cycles there and back of 0.3 + 0.1 s, then the default settling (no task)
+    assert s["duration_s"] == pytest.approx(4 * 0.4 + DEFAULT_SETTLE_S)
+    assert s["horizon"]["settle_s"] == DEFAULT_SETTLE_S
     assert s["verdict"]["safe"] and (out / "fig_cycles.png").stat().st_size > 0
 
 
