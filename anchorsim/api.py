@@ -128,7 +128,7 @@ def optimize(site: str | Path | None = None, config: str | None = None, *,
         raise ValueError(f"mode must be 'both', 'pretension' or 'timing', got {mode!r}")
     from .config import is_config_file
 
-    if site is None and is_config_file(config):
+    if site is None and (is_config_file(config) or isinstance(config, Mapping)):
         site, config = config, None  # one language: a config file is a site file
     return optimize_and_check(load_site(site, base=config), mode, max_iter=max_iter)
 

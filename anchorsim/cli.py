@@ -105,8 +105,9 @@ DT_OPTION = click.option("--dt", type=POSITIVE, default=DEFAULT_DT, show_default
                          metavar="SECONDS", help="Fixed RK4 time step [s].")
 DURATION_OPTION = click.option(
     "--duration", type=FINITE, default=None, metavar="SECONDS",
-    help="Simulated time [s] of one operation (default: the config's [task], its cycle and "
-         "settling time, else the plan's duration; longer keeps the crane still).")
+    help="Simulated time [s] of one operation, no settling added (default: the config's "
+         "[task], its cycle and settling time, else the plan's duration and 2 s of "
+         "settling; longer keeps the crane still).")
 _REQUIREMENT_OPTIONS = (
     click.option("--required-rope-factor", "rope_safety_factor", type=FINITE, default=None,
                  metavar="N", help="Required rope margin [n_r] (breaking force / tension); "

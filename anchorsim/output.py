@@ -12,6 +12,7 @@ import json
 import math
 import os
 import platform
+import re
 import shutil
 import stat
 import sys
@@ -29,6 +30,9 @@ MARKER = ".anchorsim-result"  # in every result folder this writer makes
 RESULT_PATTERNS = ("*.png", "*.json", "*.csv", "*.parquet", "config.toml", MARKER)
 # Temporaries beside a result folder (short names: any --out name the system takes fits).
 TMP_PREFIX, OLD_PREFIX, LOCK_PREFIX = ".anchorsim-tmp-", ".anchorsim-old-", ".anchorsim-lock-"
+# The names mkdtemp gives them (8 random letters, digits or '_'): no other is swept.
+_MKDTEMP_NAME = re.compile(r"\.anchorsim-(tmp|old)-[a-z0-9_]{8}")
+TEMP_MARK = ".anchorsim-temporary"  # in each temporary while it is one
 # An unlocked temporary younger than this may be one whose run is just starting.
 YOUNG_S = 60.0
 
@@ -63,6 +67,9 @@ def _sweep_stale_temporaries(out: Path) -> None:
     # Only this tool's own names: a user's hidden folder beside --out is never touched.
     for pattern in (f"{TMP_PREFIX}*", f"{OLD_PREFIX}*"):
         for d in out.parent.glob(pattern):
+            # this tool's by name and by its mark (a user's '.anchorsim-old-mybackup' is not)
+            if not _MKDTEMP_NAME.fullmatch(d.name) or not (d / TEMP_MARK).is_file():
+                continue
             with contextlib.suppress(OSError):
                 if not d.is_dir() or d.is_symlink() or now - d.stat().st_mtime < YOUNG_S:
                     continue
@@ -159,11 +166,17 @@ def check_output_dir(out: str | Path, kind: str | None = None, in_place: bool = 
     need only be writable). Commands call it before they compute."""
     from .errors import OutputFolderError
 
-    out = Path(out)
-    for part in out.absolute().parts:  # before anything asks the system about the path
+    given = Path(out)
+    for part in given.absolute().parts:  # before anything asks the system about the path
         if len(part.encode("utf-8", "surrogateescape")) > 255:
             raise OutputFolderError(f"--out: the name '{part[:40]}...' is longer than the "
                                     "255 bytes a folder's name may have")
+    if len(str(given.absolute()).encode("utf-8", "surrogateescape")) >= 4096:
+        raise OutputFolderError("--out: the path is longer than the 4096 bytes the system "
+                                "takes")
+    # The folder the path names once '..' and links are resolved ('missing/..' is the
+    # folder you are in): every check below is of what would be replaced.
+    out = _real(given)
     if out.exists() and not out.is_dir():
         raise OutputFolderError(f"--out {out} exists and is not a folder")
     parent = out.absolute().parent
@@ -251,6 +264,7 @@ def atomic_output_dir(out: str | Path, kind: str | None = None) -> Iterator[Path
         _sweep_stale_temporaries(out)
         tmp = Path(tempfile.mkdtemp(prefix=TMP_PREFIX, dir=out.parent))
         fd = _locked_dir(tmp)
+        (tmp / TEMP_MARK).touch()
         try:
             umask = os.umask(0)
             os.umask(umask)
@@ -258,6 +272,7 @@ def atomic_output_dir(out: str | Path, kind: str | None = None) -> Iterator[Path
             yield tmp
             (tmp / MARKER).write_text(f"anchorsim {__version__}\n"
                                       + (f"command: {kind}\n" if kind else ""))
+            (tmp / TEMP_MARK).unlink()  # a result now (still locked until it is published)
             _publish(tmp, out)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -280,6 +295,7 @@ def _publish(tmp: Path, out: Path) -> None:
         return
     old = Path(tempfile.mkdtemp(prefix=OLD_PREFIX, dir=out.parent))
     fd = _locked_dir(old)
+    (old / TEMP_MARK).touch()
     try:
         try:
             os.replace(out, old / "result")

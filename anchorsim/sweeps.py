@@ -225,6 +225,8 @@ def run_sweep(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan, *,
     from anchorsim.model.simulation import check_horizon
 
     check_horizon(plan, as_horizon(duration), dt)  # an input error, not a failed point
+    if out_dir is not None:  # the folder it names ('missing/..' creates nothing)
+        out_dir = Path(os.path.realpath(out_dir))
     points = sweep_points(axes)
     names = [a.name for a in axes]
     columns = [*names, *METRICS, "computed", "error", "elapsed_s"]
@@ -238,13 +240,13 @@ def run_sweep(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan, *,
         meta = out_dir / "sweep.json"
         csv_path = out_dir / "sweep.csv"
         if meta.exists() and csv_path.exists():
-            grid = {_key(p, names) for p in points}
+            grid = {_key(p, names): p for p in points}
             rows = []
             for r in _resumable_rows(out_dir, meta, csv_path, definition, names, columns):
                 key = _key(r, names)
                 if key in grid and key not in done:  # a hand-edited table: no duplicate,
                     done.add(key)                    # no point off the sweep's grid
-                    rows.append(r)
+                    rows.append({**r, **grid[key]})  # its inputs exactly the grid's
             # Rewrite the file with the rows kept: a torn last line must not swallow the
             # next row appended to it.
             _atomic_write(csv_path, pd.DataFrame(rows, columns=columns).to_csv(index=False))
@@ -335,7 +337,8 @@ def _read_rows(csv_path: Path) -> pd.DataFrame:
     """sweep.csv as written, less the lines that are not whole rows: one with more or fewer
     cells than the header, and a last line torn inside a quoted cell (a killed run's
     append), which are recomputed."""
-    text = csv_path.read_text(encoding="utf-8-sig")
+    # A byte that is not UTF-8 (a hand edit, a row torn in a character) spoils its row only.
+    text = csv_path.read_text(encoding="utf-8-sig", errors="replace")
     lines = text.splitlines(keepends=True)
     rows = list(csv.reader(lines[:1]))
     if not rows:

@@ -290,8 +290,12 @@ def _check_value(key: str, value: Any, where: str) -> None:
         raise ParameterError(
             f"{where}: '{key}' must be a number [{d.unit}], got {type(value).__name__} {value!r}"
         )
-    if not math.isfinite(value):
-        raise ParameterError(f"{where}: '{key}' must be finite, got {value}")
+    try:
+        finite = math.isfinite(value)
+    except OverflowError:  # an integer too large for a float
+        finite = False
+    if not finite:
+        raise ParameterError(f"{where}: '{key}' must be finite, got {str(value)[:20]}")
     below = value <= d.low if d.low_open else value < d.low
     if below or value > d.high:
         lo = "(" if d.low_open else "["
@@ -453,7 +457,7 @@ def load_parameters(config: str | Path | None = None, _seen: tuple[Path, ...] = 
     if isinstance(config, str) and config in builtin_names():  # a Path is always a file
         return builtin(config)
     path = Path(config)
-    if len(_seen) >= MAX_BASE_DEPTH:
+    if len(_seen) >= MAX_BASE_DEPTH - 1:  # with the file the user names
         raise ParameterError(f"{path}: more than {MAX_BASE_DEPTH} files build on each other "
                              "through 'base'")
     if not path.exists():
@@ -522,6 +526,8 @@ def parameters_from_mapping(data: Mapping[str, Any], source: str = "overrides",
                     f" site tables: {', '.join(SITE_TABLES)}){hint}"
                 )
             for k, v in value.items():
+                if not isinstance(k, str):
+                    raise ParameterError(f"{source} [{key}]: keys are names (text), got {k!r}")
                 d = DEFINITION_BY_KEY.get(_known(k, f"{source} [{key}]"))
                 if d.group != key:
                     raise ParameterError(

@@ -171,8 +171,16 @@ class Site:
 
 
 
+def _finite(value: Any) -> bool:
+    """A finite number (an integer too large for a float is not)."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
 def _num(value: Any, where: str, low: float = 0.0, open_low: bool = True) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    if isinstance(value, bool) or not isinstance(value, int | float) or not _finite(value):
         raise ParameterError(f"{where}: expected a finite number, got {value!r}")
     if value < low or (open_low and value == low):
         raise ParameterError(f"{where}: must be {'>' if open_low else '>='} {low:g}, got {value:g}")
@@ -206,6 +214,19 @@ def _table(value: Any, where: str) -> dict[str, Any]:
     return value
 
 
+def _text_keys(table: Any, where: str) -> None:
+    """Every key of a (nested) table is a name: a mapping from the Python API may hold
+    others."""
+    if isinstance(table, dict):
+        for k, v in table.items():
+            if not isinstance(k, str):
+                raise ParameterError(f"{where}: keys are names (text), got {k!r}")
+            _text_keys(v, f"{where} {k}")
+    elif isinstance(table, list):
+        for v in table:
+            _text_keys(v, where)
+
+
 def _own_site_tables(data: dict[str, Any], source: str, base_dir: Path | None
                      ) -> dict[str, dict[str, Any]]:
     """The site tables one file writes, checked for shape, its plan file's path made
@@ -214,6 +235,7 @@ def _own_site_tables(data: dict[str, Any], source: str, base_dir: Path | None
     for name in SITE_TABLES:
         if name in data:
             own[name] = dict(_table(data[name], f"{source}: [{name}]"))
+            _text_keys(own[name], f"{source}: [{name}]")
     task = own.get("task", {})
     if "rule" in task:
         rules = task["rule"]
@@ -244,7 +266,7 @@ def site_tables(data: dict[str, Any], source: str, base_dir: Path | None = None,
             resolved = path.resolve()
             if resolved in _seen:
                 raise ParameterError(f"{path}: 'base' files refer to each other in a loop")
-            if len(_seen) >= MAX_BASE_DEPTH:
+            if len(_seen) >= MAX_BASE_DEPTH - 1:
                 raise ParameterError(f"{path}: more than {MAX_BASE_DEPTH} files build on "
                                      "each other through 'base'")
             merged = site_tables(read_toml(path), str(path), path.parent, (*_seen, resolved))
@@ -348,7 +370,13 @@ def load_site(path: str | Path | None, base: str | None = None) -> Site:
     if not isinstance(path, str | Path):
         raise ParameterError(f"a site is a site file's path or a mapping, got "
                              f"{type(path).__name__} {path!r}")
+    if isinstance(path, str) and path in builtin_names():
+        raise ParameterError(f"'{path}' is a built-in parameter set, not a site file: give it "
+                             "as the config (--config, config=), the site is then the "
+                             "paper's baseline task on it")
     path = Path(path)
+    if path.is_dir():
+        raise ParameterError(f"{path} is a folder, not a site file")
     if not path.is_file():
         raise ParameterError(f"{path}: no such site file")
     data = read_toml(path)

@@ -385,3 +385,86 @@ def test_the_optimisers_memory_budget_leaves_what_the_process_holds(monkeypatch)
     monkeypatch.setattr(resource, "getrlimit", lambda which: (limit, limit))
     assert simulation.memory_budget_bytes(whole_machine=True) == pytest.approx(
         0.75 * 2 * 2**30, rel=0.05)
+
+
+# --- found by the second review
+@pytest.mark.parametrize("out", ["nothere/..", "nope/../victim"])
+def test_an_out_through_a_missing_folder_and_dotdot_is_judged_as_the_folder_it_names(
+        tmp_path, capsys, monkeypatch, out):
+    victim = tmp_path / "victim"
+    (victim / "sub").mkdir(parents=True)
+    (victim / "notes.txt").write_text("precious")
+    monkeypatch.chdir(victim if out == "nothere/.." else tmp_path)
+    for cmd in (["simulate", *QUICK], ["sweep", "slope_percent", "40", "--plan", "idle",
+                                       "--duration", "0.1", "--workers", "1"]):
+        assert main([*cmd, "--out", out]) == EXIT_INPUT, capsys.readouterr().err
+        capsys.readouterr()
+    assert (victim / "notes.txt").read_text() == "precious" and (victim / "sub").is_dir()
+    assert not (victim / "nothere").exists() and not (tmp_path / "nope").exists()
+
+
+@pytest.mark.parametrize("table,key", [("site", "slope_percent"),
+                                       ("task", "settle_time_s"),
+                                       ("requirements", "rope_safety_factor")])
+def test_an_integer_too_large_for_a_float_is_bad_input(tmp_path, capsys, table, key):
+    f = tmp_path / "big.toml"
+    f.write_text(f"[{table}]\n{key} = {'9' * 400}\n")
+    _refused(capsys, ["simulate", "--config", str(f), "--no-plots", "--out",
+                      str(tmp_path / "o")], key)
+
+
+@pytest.mark.parametrize("config", [{"base": "paper-fit", "site": {1: 2}},
+                                    {"base": "paper-fit", "task": {1: 2}},
+                                    {"base": "paper-fit", "links": {1: {}}}])
+def test_a_nested_key_that_is_not_text_is_refused_by_name(config):
+    from anchorsim import api
+
+    with pytest.raises(ParameterError, match="keys are names"):
+        api.simulate(config)
+
+
+def test_a_path_longer_than_the_system_takes_is_refused(tmp_path, capsys):
+    deep = tmp_path.joinpath(*["d" * 250] * 17, "res")
+    _refused(capsys, ["simulate", *QUICK, "--out", str(deep)], "4096 bytes")
+
+
+def test_a_users_folder_named_like_a_temporary_is_kept(tmp_path):
+    from anchorsim.output import atomic_output_dir
+
+    mine = tmp_path / ".anchorsim-old-mybackup"
+    mine.mkdir()
+    past = time.time() - 7200
+    os.utime(mine, (past, past))
+    with atomic_output_dir(tmp_path / "res") as tmp:
+        (tmp / "summary.json").write_text("{}")
+    assert mine.is_dir()
+
+
+def test_a_resumed_row_takes_the_grids_inputs_and_a_bad_byte_spoils_one_row(tmp_path):
+    from anchorsim import sweeps as sw
+    from anchorsim.trajectories import load_plan
+
+    axes = [sw.parse_axis("slope_percent", "50:60:5")]
+    params, plan = load_parameters("paper-fit"), load_plan("idle")
+
+    def run():
+        return sw.run_sweep(axes, params, plan, out_dir=tmp_path, duration=0.01, dt=5e-4,
+                            workers=1, plots=False)
+
+    first = run()
+    csv = tmp_path / "sweep.csv"
+    raw = csv.read_bytes().replace(b"\n50.0,", b"\n50.0000000000001,", 1)
+    csv.write_bytes(raw + b"caf\xe9,1,2\n")
+    again = run()
+    assert list(again.table["slope_percent"]) == [50.0, 55.0, 60.0]
+    pd.testing.assert_frame_equal(again.table.drop(columns="elapsed_s"),
+                                  first.table.drop(columns="elapsed_s"))
+
+
+def test_a_built_in_set_or_a_folder_given_as_a_site_is_refused_saying_so(tmp_path):
+    from anchorsim.optimize import load_site
+
+    with pytest.raises(ParameterError, match="built-in parameter set, not a site file"):
+        load_site("paper-fit")
+    with pytest.raises(ParameterError, match="is a folder, not a site file"):
+        load_site(tmp_path)

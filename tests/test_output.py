@@ -30,9 +30,10 @@ def test_a_folder_with_other_files_is_refused_and_left_alone(tmp_path, capsys):
 
 def test_stale_temporaries_of_a_killed_run_are_swept_away(tmp_path):
     out = tmp_path / "run"
-    stale, fresh = tmp_path / ".anchorsim-tmp-old", tmp_path / ".anchorsim-tmp-new"
+    stale, fresh = tmp_path / ".anchorsim-tmp-stale000", tmp_path / ".anchorsim-tmp-fresh000"
     for d in (stale, fresh):
         d.mkdir()
+        (d / ".anchorsim-temporary").touch()
         (d / "big.parquet").write_bytes(b"0" * 1000)
     past = time.time() - 2 * YOUNG_S
     os.utime(stale, (past, past))

@@ -67,8 +67,9 @@ def test_a_live_runs_temporary_is_never_swept_however_old(tmp_path):
         (live,) = tmp_path.glob(".anchorsim-tmp-*")
         past = time.time() - 3600  # an hour-long run: its folder looks an hour old
         os.utime(live, (past, past))
-        dead = tmp_path / ".anchorsim-tmp-dead"
+        dead = tmp_path / ".anchorsim-tmp-dead0000"
         dead.mkdir()
+        (dead / ".anchorsim-temporary").touch()
         os.utime(dead, (past, past))
         with output.atomic_output_dir(tmp_path / "other") as tmp:
             (tmp / "summary.json").write_text("{}")
