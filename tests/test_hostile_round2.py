@@ -134,16 +134,19 @@ def test_no_knee_is_said_in_words_and_json_stays_strict(tmp_path, capsys):
 
 
 # --- a hand-edited sweep.csv
-def test_a_hand_edited_table_keeps_no_duplicate_or_off_grid_row(tmp_path, monkeypatch):
+def _idle_sweep(folder, name, spec, duration):
+    """A short sweep of the parked machine into ``folder``, to run (and resume) again."""
     from anchorsim import sweeps as sw
     from anchorsim.trajectories import load_plan
 
-    axes = [sw.parse_axis("slope_percent", "40:60:10")]
+    axes = [sw.parse_axis(name, spec)]
     params, plan = load_parameters("paper-fit"), load_plan("idle")
+    return lambda: sw.run_sweep(axes, params, plan, out_dir=folder, duration=duration,
+                                dt=5e-4, workers=1, plots=False)
 
-    def run():
-        return sw.run_sweep(axes, params, plan, out_dir=tmp_path, duration=0.05, dt=5e-4,
-                            workers=1, plots=False)
+
+def test_a_hand_edited_table_keeps_no_duplicate_or_off_grid_row(tmp_path, monkeypatch):
+    run = _idle_sweep(tmp_path, "slope_percent", "40:60:10", 0.05)
 
     first = run()
     csv = tmp_path / "sweep.csv"
@@ -325,15 +328,7 @@ def test_a_sweep_or_envelope_over_an_impossible_horizon_is_bad_input(tmp_path, c
 
 
 def test_a_torn_quoted_last_row_or_an_extra_cell_is_recomputed(tmp_path):
-    from anchorsim import sweeps as sw
-    from anchorsim.trajectories import load_plan
-
-    axes = [sw.parse_axis("pretension_kN", "80:90:5")]  # 90 kN: above the rated pull
-    params, plan = load_parameters("paper-fit"), load_plan("idle")
-
-    def run():
-        return sw.run_sweep(axes, params, plan, out_dir=tmp_path, duration=0.01, dt=5e-4,
-                            workers=1, plots=False)
+    run = _idle_sweep(tmp_path, "pretension_kN", "80:90:5", 0.01)  # 90 kN: above the rated pull
 
     first = run()
     csv = tmp_path / "sweep.csv"
@@ -441,15 +436,7 @@ def test_a_users_folder_named_like_a_temporary_is_kept(tmp_path):
 
 
 def test_a_resumed_row_takes_the_grids_inputs_and_a_bad_byte_spoils_one_row(tmp_path):
-    from anchorsim import sweeps as sw
-    from anchorsim.trajectories import load_plan
-
-    axes = [sw.parse_axis("slope_percent", "50:60:5")]
-    params, plan = load_parameters("paper-fit"), load_plan("idle")
-
-    def run():
-        return sw.run_sweep(axes, params, plan, out_dir=tmp_path, duration=0.01, dt=5e-4,
-                            workers=1, plots=False)
+    run = _idle_sweep(tmp_path, "slope_percent", "50:60:5", 0.01)
 
     first = run()
     csv = tmp_path / "sweep.csv"
