@@ -664,9 +664,9 @@ def build_model() -> HarvesterModel:
     lift_moment = -ca.dot(ca.cross(head_l - pivot_l, f_op), axis)
     # Side stability: gravity has no z component in the slope frame, so the machine's
     # c.g. is over a side's tipping line (the ground contacts of that side's wheels) when
-    # their z coordinates meet. The margin 1 - |N+ - N-| / (N+ + N-) is the unused share of
-    # the restoring moment about the tipping line, 1 - M_overturning / M_restoring
-    # (MODEL.md §10, docs/model.md): 1 with the loads shared evenly, 0 with a side unloaded.
+    # their z coordinates meet. The margin 1 - |N+ - N-| / (N+ + N-) is one minus the
+    # load-transfer ratio (docs/model.md): 1 with the loads shared evenly, 0 with a side
+    # unloaded; not the moment ratio 1 - M_overturning / M_restoring.
     machine = [e for e in elements if isinstance(e, MassPoint)
                and not e.name.startswith(("rope", "anchor"))]
     m_machine = sum(e.mass for e in machine)
