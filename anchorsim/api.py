@@ -17,7 +17,6 @@ from anchorsim.trajectories import MotionPlan, load_plan, plan_to_dict
 
 from .output import (
     atomic_output_dir,
-    check_output_dir,
     claims_output,
     progress_bar,
     provenance,
@@ -216,7 +215,6 @@ def run_simulation(params: ParameterSet, plan: MotionPlan | str, *, dt: float,
     from .output import TimeseriesWriter, check_free_space
 
     req = requirements or Requirements()
-    check_output_dir(out_dir, "simulate")  # before the work, not after it
     plan = plan if isinstance(plan, MotionPlan) else load_plan(plan)
     horizon = as_horizon(horizon)
     cycles = horizon.cycles

@@ -191,9 +191,8 @@ def run_envelope(params: ParameterSet, plan: MotionPlan, req: Requirements,
 
     from anchorsim.model.simulation import check_horizon
 
-    from .output import atomic_output_dir, check_output_dir, progress_bar, provenance, write_json
+    from .output import atomic_output_dir, progress_bar, provenance, write_json
 
-    check_output_dir(out_dir, "envelope")
     check_horizon(plan, as_horizon(duration), dt)  # an input error, not "not computed"
     with tqdm(desc="safe slopes", unit="run", disable=None) as bar:
         lim = max_safe_slope(params, plan, req, dt=dt, duration=duration,

@@ -147,9 +147,7 @@ def run_optimization(site: Site, mode: str, out_dir: Path, *, plots: bool = True
     from tqdm import tqdm
 
     from .errors import UnsafeResultError
-    from .output import check_output_dir
 
-    check_output_dir(out_dir, "optimize")
     with tqdm(desc="optimising", unit="sim", disable=None) as bar:
 
         def progress(n: int, m: dict[str, float]) -> None:

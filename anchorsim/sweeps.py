@@ -374,9 +374,8 @@ def _check_sweep_folder(out: Path) -> None:
     """A sweep fills its folder row by row and resumes there: refuse, before the work, a
     folder that holds anything else (another command's result, someone's files)."""
     from .errors import OutputFolderError
-    from .output import check_output_dir
 
-    check_output_dir(out, in_place=True)  # a file, a path under a file, unwritable
+    # (claims_output has checked it as any output folder: a file, an unwritable parent)
     if out.is_dir():
         other = sorted(e.name for e in out.iterdir()
                        if e.name not in SWEEP_FILES and not e.name.startswith(".sweep"))

@@ -519,12 +519,9 @@ def check_horizon(plan: MotionPlan, horizon: Horizon, dt: float) -> int:
     """The steps of ``plan`` over ``horizon`` at ``dt``, refused (``ParameterError``)
     before any work when the step, the horizon or a leg cannot be run: what a sweep or an
     envelope checks once, not per point."""
-    if not (_real(dt) and dt > 0):
-        raise ParameterError(f"time step must be a positive number of seconds, got {dt!r}")
     if horizon.cycles is not None:
         horizon.legs(plan)
-    return step_count(horizon.duration_s(plan), dt,
-                      "a run" if horizon.cycles is None else f"{horizon.cycles} cycles")
+    return steps_of(plan, dt, horizon.duration_s(plan))
 
 
 def simulate_over(
