@@ -1,18 +1,21 @@
-"""The initial state: static equilibrium of the parked harvester (MODEL.md §9).
+"""The initial state: static equilibrium of the parked harvester (MODEL.md §9, §11).
 
 How the friction is loaded (reconstructed, documented in docs/model.md):
 
 1. The harvester is parked with its brakes on and the crane in its starting pose; the
-   winch takes in rope until it holds the pre-tension ``S_r0``. The weight component along
-   the slope that the rope does not carry loads the tyres' tangential springs elastically
-   from the unloaded state (no slip), shared among the wheels by stiffness and geometry.
-   This fixes the rope's rest length.
-2. If that asks more of any wheel than its friction limit ``mu N``, the harvester cannot
-   stand there: it slides down until the rope holds it. The initial state is then the
-   equilibrium with every wheel's friction at its limit (direction as in step 1) and the
-   rope, at the rest length of step 1, stretched further; the rope tension is then the
-   static minimum ``M g (sin a - mu cos a)`` (adjusted for the rope's angle), above
-   ``S_r0``.
+   winch takes in rope until the load pin reads the pre-tension ``S_r0``. The weight
+   component along the slope that the rope does not carry loads the tyres' tangential
+   springs elastically from the unloaded state (no slip), shared among the wheels by
+   stiffness and geometry.
+2. A wheel whose whole tangential force (along x and z together) this asks more of than
+   its friction limit ``mu N`` slides, in the direction of that trial force, until its
+   force is at the limit; the others take more, and the winch goes on until the pin reads
+   ``S_r0`` again: the rope's rest length is solved with the pose, so the parked tension
+   is ``S_r0`` however many wheels slide.
+3. If every wheel must slide, no rest state holds the machine at ``S_r0``: it slides down
+   until the rope (at the rest length of step 1) holds it; the rope tension is then the
+   static minimum ``M g (sin a - mu cos a)`` (adjusted for the rope's angle and the
+   friction circles' lateral shares), above ``S_r0`` (``friction_saturated``).
 
 Coordinates are reported relative to this state.
 """
@@ -31,6 +34,11 @@ from .parameters import ParameterError, ParameterSet
 
 class EquilibriumError(RuntimeError):
     """No static equilibrium was found (e.g. the machine tips over or lifts every wheel)."""
+
+
+class NoRestStateError(ParameterError):
+    """The parked machine has no rest state near its parked pose: every wheel slides and
+    the static solve finds no pose where friction and rope hold it (bad input, exit 2)."""
 
 
 @dataclass(frozen=True)
@@ -147,22 +155,31 @@ def _initial_state(model: HarvesterModel, params: ParameterSet, u0: np.ndarray
         return InitialState(x1, p_model, rest1, t1, False, 0.0, use)
 
     # Step 2: wheels asked for more than their limit slip to it and the others take more,
-    # until no wheel is overloaded; if every wheel slips, the machine slides and the rope
-    # (at the rest length of step 1) takes the rest. A wheel in the air in step 1 comes
+    # until no wheel is overloaded, the winch holding S_r0 (the rest length solved anew);
+    # if every wheel slips, the machine slides and the rope (at the rest length of step 1)
+    # takes the rest. A wheel in the air in step 1 comes
     # down once the machine slides and the rope takes the load: it starts step 2 sliding
     # (its force vanishes with its load if it stays up).
     wheels.sign_x = np.where(tang1[0] != 0, np.sign(tang1[0]), np.sign(tang1[0].sum()))
     slipping = (use > 1.0) | airborne
     airborne = np.zeros(6, dtype=bool)
-    q_prev = q1
+    q_prev, rest_prev = q1, rest1
     for _ in range(10):
         slips = wheels.slips(slipping, airborne)
         if slipping.all():
-            q2 = _solve_sliding(st, slips, qs, rest, u0, params, pu, rest1)
-        else:
-            f2 = st(ca.vertcat(qs, ca.SX.zeros(NQ), slips), u0, ca.vertcat(pu, rest))[0]
-            g2 = ca.Function("g2", [qs], [ca.substitute(f2, rest, rest1)])
-            q2 = _newton(g2, q_prev, "equilibrium with slipping wheels at their friction limit")
+            try:
+                q2 = _solve_sliding(st, wheels, slipping, airborne, qs, rest, u0, q1, rest1,
+                                    params, pu)
+            except EquilibriumError as exc:
+                raise _no_rest_state(params, exc) from None
+            rest2 = rest1
+        else:  # the winch takes in or pays out until the pin reads S_r0 again
+            f2, t2s = st(ca.vertcat(qs, ca.SX.zeros(NQ), slips), u0, ca.vertcat(pu, rest))[:2]
+            g2 = ca.Function("g2", [ca.vertcat(qs, rest)], [ca.vertcat(f2, t2s - s_r0)])
+            sol2 = _newton(g2, np.append(q_prev, rest_prev),
+                           "equilibrium with slipping wheels at their friction limit")
+            q2, rest2 = sol2[:NQ], float(sol2[NQ])
+        p_full = np.concatenate([pu, [rest2]])
         x2, t2, n2, tang2, lim2 = _evaluate(st, wheels.slips_of(slips, qs, rest), q2, u0,
                                             p_full)
         use2 = np.linalg.norm(tang2, axis=0) / np.maximum(lim2, 1e-12)
@@ -172,17 +189,20 @@ def _initial_state(model: HarvesterModel, params: ParameterSet, u0: np.ndarray
             break
         slipping |= newly
         airborne = lifted
-        q_prev = q2
+        q_prev, rest_prev = q2, rest2
     else:
         raise EquilibriumError("the friction redistribution among the wheels did not settle")
     saturated = bool((slipping | airborne).all())  # a wheel in the air holds nothing
-    return InitialState(x2, p_model, rest1, t2, saturated, float(q2[0] - q1[0]), use)
+    p_model = np.concatenate([params.vector(), [rest2]])
+    return InitialState(x2, p_model, rest2, t2, saturated, float(q2[0] - q1[0]), use)
 
 
 class _WheelSlips:
     """The slip states of the static solves, one rule per wheel: stuck where the tyre
     first touched (slip 0), in the air (slip = patch: no tangential force), or slipping
-    at its friction limit along x (direction ``sign_x``) beside its elastic lateral force."""
+    at its friction limit in the direction of its trial force (the force with the patch
+    stuck, ``k_t patch``; the dynamics' return mapping from zero slip), its whole
+    tangential force ``mu N`` (MODEL.md §11: the friction circle)."""
 
     def __init__(self, patch: ca.SX, normal: ca.SX, params: ParameterSet) -> None:
         self.patch, self.normal = patch, normal
@@ -190,17 +210,27 @@ class _WheelSlips:
         self.kx, self.kz = params.si("tyre_stiffness_x_N_m"), params.si("tyre_stiffness_z_N_m")
         self.sign_x = np.ones(6)
 
-    def slips(self, slipping: np.ndarray, airborne: np.ndarray) -> ca.SX:
+    def slips(self, slipping: np.ndarray, airborne: np.ndarray, along_x: bool = False
+              ) -> ca.SX:
+        """``along_x``: the slipping wheels slide along x (direction ``sign_x``) beside an
+        elastic lateral force, a start for the circle rule from a patch without strain."""
         out = []
         for k in range(6):
             px, pz = self.patch[0, k], self.patch[1, k]
             if airborne[k]:
                 out += [px, pz]
-            elif slipping[k]:
+            elif slipping[k] and along_x:
                 limit = self.mu * self.normal[k]
-                # (+1 N^2 keeps the root differentiable where a wheel lifts off, N -> 0)
                 f_x = self.sign_x[k] * ca.sqrt(ca.fmax(limit**2 - (self.kz * pz) ** 2, 0) + 1.0)
                 out += [px - f_x / self.kx, ca.SX(0)]
+            elif slipping[k]:
+                limit = self.mu * ca.fmax(self.normal[k], 0)
+                # The trial force's size (+1e-12 N^2: differentiable at a patch still at
+                # its first touch, which has no direction and holds nothing).
+                trial = ca.sqrt((self.kx * px) ** 2 + (self.kz * pz) ** 2 + 1e-12)
+                dx, dz = self.kx * px / trial, self.kz * pz / trial
+                # force = limit * direction; slip = patch - force / stiffness
+                out += [px - limit * dx / self.kx, pz - limit * dz / self.kz]
             else:
                 out += [ca.SX(0), ca.SX(0)]
         return ca.vertcat(*out, ca.SX(0))  # the drum has paid out nothing yet
@@ -220,40 +250,101 @@ def _evaluate(st: ca.Function, slips: ca.Function, q: np.ndarray, u0: np.ndarray
     return x, float(tension.squeeze()), normal.ravel(), tang, limit.ravel()
 
 
-def _solve_sliding(st: ca.Function, slips: ca.SX, qs: ca.SX, rest: ca.SX, u0: np.ndarray,
-                   params: ParameterSet, pu: np.ndarray, rest1: float) -> np.ndarray:
+def _solve_sliding(st: ca.Function, wheels: _WheelSlips, slipping: np.ndarray,
+                   airborne: np.ndarray, qs: ca.SX, rest: ca.SX, u0: np.ndarray,
+                   q1: np.ndarray, rest1: float, params: ParameterSet, pu: np.ndarray
+                   ) -> np.ndarray:
     """Equilibrium with every wheel at its friction limit and the rope at ``rest1``.
 
     Where the machine sits along the slope is then set by the rope's stretch alone, a
-    soft direction that Newton's method from a far start (the rope slack, the machine on
-    its front wheels) cannot find. So first the machine is held where it starts (its
-    c.g. along x fixed) and the rope's rest length is solved instead; then it is moved as
-    a whole down the slope by the difference of the two rest lengths, to the answer's
-    doorstep, and released. The held solve starts settled on all wheels, the rope's sag
-    that of the statically needed tension.
+    soft direction that Newton's method from a far start cannot find; and each wheel's
+    force points where its patch has moved since it first touched, a direction a start
+    without strain does not have. So first the machine is held in place (its c.g. along x
+    fixed) and the rope's rest length solved instead, from the first start that
+    converges: step 1's pose ``q1``; ``q1`` moved down by the slide the rope's static need
+    asks; the machine settled on its tyres with the wheels sliding along x (lateral
+    forces elastic), whose answer starts the friction-circle solve. Then the rest length
+    is let out to ``rest1`` in steps, the machine released and moved down the slope with
+    it.
     """
-    start = _settled_guess(params)
-    a = np.arctan(params["slope_percent"] / 100)
-    need = max(params["harvester_mass_kg"] * 9.81 * (np.sin(a) - params["wheel_friction"]
-                                                    * np.cos(a)), params.si("pretension_kN"))
-    m_rope = params["rope_linear_mass_kg_m"] * params["rope_length_m"]
-    start[INDEX["rope_sag"]] = m_rope * 9.81 * np.cos(a) * params["rope_length_m"] / (12 * need)
-    f = st(ca.vertcat(qs, ca.SX.zeros(NQ), slips), u0, ca.vertcat(pu, rest))[0]
+    def residual(slips: ca.SX) -> ca.SX:
+        return st(ca.vertcat(qs, ca.SX.zeros(NQ), slips), u0, ca.vertcat(pu, rest))[0]
+
+    f = residual(wheels.slips(slipping, airborne))
     i_x = INDEX["body_x"]
-    held = ca.Function("held", [ca.vertcat(qs, rest)], [ca.vertcat(f, qs[i_x] - start[i_x])])
-    # The rest length that gives the needed tension at the start (tension is linear in it).
+
+    def held(f_: ca.SX, x_at: float) -> ca.Function:
+        return ca.Function("held", [ca.vertcat(qs, rest)], [ca.vertcat(f_, qs[i_x] - x_at)])
+
+    what = "equilibrium with every wheel sliding (machine held in place)"
+    # Held where the slide to the need would take it, so every patch has moved the way
+    # the machine slides (a patch at its first touch has no direction to slide in).
+    a = np.arctan(params["slope_percent"] / 100)
+    need = max(params["harvester_mass_kg"] * 9.81 * (
+        np.sin(a) - params["wheel_friction"] * np.cos(a)), params.si("pretension_kN"))
     c_rope = params.si("rope_modulus_GPa") * params.si("rope_metallic_area_mm2") / params.si(
         "rope_length_m")
-    stretched = ca.Function("t", [qs, rest], [st(ca.vertcat(qs, ca.SX.zeros(NQ), slips), u0,
-                                                 ca.vertcat(pu, rest))[1]])
-    rest0 = (float(stretched(start, 0.0)) - need) / c_rope
-    sol = _newton(held, np.append(start, rest0),
-                  "equilibrium with every wheel sliding (machine held in place)")
-    q_held, rest_held = sol[:NQ], float(sol[NQ])
     e0x = _chord_x(params)
-    free = ca.Function("free", [qs], [ca.substitute(f, rest, rest1)])
-    return _newton(free, _shifted(q_held, (rest1 - rest_held) / -e0x, e0x),
-                   "equilibrium with every wheel sliding at its friction limit")
+    dx = max(need - params.si("pretension_kN"), 0.0) / c_rope / -e0x + 1e-3
+    sol = None
+    for shift in (0.0, dx):  # where step 1 left it, or moved on by the slide to come
+        try:
+            sol = _newton(held(f, q1[i_x] + shift),
+                          np.append(_shifted(q1, shift, e0x), rest1), what)
+            break
+        except EquilibriumError:
+            continue
+    if sol is None:  # from the machine settled on its tyres, sliding along x
+        start = _shifted(_settled_guess(params), q1[i_x] + dx, e0x)
+        m_rope = params["rope_linear_mass_kg_m"] * params["rope_length_m"]
+        start[INDEX["rope_sag"]] = (m_rope * 9.81 * np.cos(a) * params["rope_length_m"]
+                                    / (12 * need))
+        along_x = wheels.slips(slipping, airborne, along_x=True)
+        stretched = ca.Function("t", [qs, rest], [st(ca.vertcat(qs, ca.SX.zeros(NQ), along_x),
+                                                     u0, ca.vertcat(pu, rest))[1]])
+        rest0 = (float(stretched(start, 0.0)) - need) / c_rope
+        sol_x = _newton(held(residual(along_x), start[i_x]), np.append(start, rest0), what)
+        sol = _newton(held(f, start[i_x]), sol_x, what)
+    q, rest_held = sol[:NQ], float(sol[NQ])
+    free = ca.Function("free", [qs, rest], [f])
+    # Let the rope out in steps, halving a step whose solve fails (the wheels' force
+    # directions turn as the machine slides).
+    r, step, q_r = rest_held, (rest1 - rest_held) / SLIDE_CONTINUATION_STEPS, q
+    while r != rest1:
+        r_j = rest1 if abs(rest1 - r) <= abs(step) * (1 + 1e-9) else r + step
+        g = ca.Function("g", [qs], [free(qs, r_j)])
+        try:
+            q_r = _newton(g, _shifted(q_r, (r_j - r) / -e0x, e0x),
+                          "equilibrium with every wheel sliding at its friction limit")
+        except EquilibriumError:
+            step /= 2
+            if abs(step) < abs(rest1 - rest_held) * 1e-4:
+                raise
+            continue
+        r = r_j
+    q = q_r
+    return q
+
+
+# Steps in which the all-sliding solve lets the rope out from the held rest length to the
+# parked one (each a Newton solve from the last; one step fails where the wheels' force
+# directions turn much on the way).
+SLIDE_CONTINUATION_STEPS = 4
+
+
+def _no_rest_state(params: ParameterSet, exc: EquilibriumError) -> NoRestStateError:
+    a = np.arctan(params["slope_percent"] / 100)
+    mu = params["wheel_friction"]
+    need = params["harvester_mass_kg"] * 9.81 * (np.sin(a) - mu * np.cos(a)) / 1e3
+    return NoRestStateError(
+        f"{params.name}: the parked machine has no rest state near its parked pose: at "
+        f"{params['slope_percent']:g} % slope with wheel_friction = {mu:g} every wheel "
+        f"slides (the rope must hold about {need:.3g} kN along the slope against "
+        f"pretension_kN = {params['pretension_kN']:g}), and no pose was found where the "
+        "wheels' friction circles and the rope hold it still (the slewed crane's turning "
+        "moment can exceed what sliding wheels resist: the machine then turns on its rope "
+        f"before it rests) [{exc}]; park with the crane in its transport pose, on a lower "
+        "slope or with more grip")
 
 
 def _chord_x(params: ParameterSet) -> float:
@@ -355,7 +446,8 @@ def knee_slope(model: HarvesterModel, params: ParameterSet, u0: np.ndarray,
     return 0.5 * (lo + hi)
 
 
-__all__ = ["EquilibriumError", "InitialState", "initial_state", "knee_slope", "static_need"]
+__all__ = ["EquilibriumError", "InitialState", "NoRestStateError", "initial_state", "knee_slope",
+           "static_need"]
 
 
 WHEEL_Y = [INDEX[f"wheel{k + 1}_y"] for k in range(6)]

@@ -1,0 +1,78 @@
+"""The parked machine (MODEL.md §11): every contact inside its friction circle, the load
+pin reading the pre-tension, and nothing moving while the crane is still."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from anchorsim.model.coordinates import NQ
+from anchorsim.model.harvester import build_model
+from anchorsim.model.parameters import load_parameters
+from anchorsim.model.simulation import simulate
+from anchorsim.model.statics import NoRestStateError, initial_state
+from anchorsim.trajectories import load_plan
+
+MODEL = build_model()
+USE = [MODEL.output_names.index(f"wheel{k}_friction_use") for k in range(1, 7)]
+
+
+def pose(column_deg, boom_deg, handle_deg, telescope_m):
+    u = np.zeros(12)
+    u[:4] = [np.radians(column_deg), np.radians(boom_deg), np.radians(handle_deg), telescope_m]
+    return u
+
+
+POSES = {"start": pose(0, 10, 60, 0), "slewed +90": pose(90, 40, 0, 1),
+         "slewed -90": pose(-90, 40, 0, 1), "full reach": pose(0, 0, 0, 2)}
+
+
+def held_plan(u):
+    """The idle plan with the crane held in pose ``u``."""
+    idle = load_plan("idle")
+    links = {n: replace(idle.links[n], start=float(v), end=float(v))
+             for n, v in zip(("column", "boom", "handle", "telescope"), u[:4], strict=True)}
+    return replace(idle, links=links, name="held")
+
+
+@pytest.mark.parametrize("slope", [0, 30, 60, 100])
+def test_every_contact_is_inside_its_friction_circle_and_the_pin_reads_the_pretension(slope):
+    for name, u in POSES.items():
+        for mu in (0.3, 0.55, 0.8):
+            params = load_parameters("paper-fit").replace(slope_percent=slope,
+                                                          wheel_friction=mu)
+            try:
+                init = initial_state(MODEL, params, u)
+            except NoRestStateError as exc:
+                # The one case without a rest state near the pose: sliding wheels at
+                # mu = 0.3 cannot hold the slewed crane's turning moment at 100 %.
+                assert (slope, mu) == (100, 0.3) and "slewed" in name, (name, mu, exc)
+                assert "97.1 kN" in str(exc) and "wheel_friction = 0.3" in str(exc)
+                continue
+            y = np.asarray(MODEL.outputs(init.x0, u, init.p)).ravel()
+            assert y[USE].max() <= 1 + 1e-9, (name, mu, y[USE])
+            if not init.friction_saturated:  # the pin reads S_r0
+                assert init.rope_tension == pytest.approx(params.si("pretension_kN"),
+                                                          rel=1e-3), (name, mu)
+
+
+def test_on_level_ground_sliding_wheels_do_not_relax_the_pretension():
+    # Slewed, S_r0 = 30 kN: the rope's pull asks more of two wheels than their friction
+    # holds; they slide, and the winch still holds the load pin at 30 kN.
+    params = load_parameters("paper-fit").replace(slope_percent=0, pretension_kN=30.0)
+    u = POSES["slewed +90"]
+    init = initial_state(MODEL, params, u)
+    y = np.asarray(MODEL.outputs(init.x0, u, init.p)).ravel()
+    assert init.friction_use.max() > 1.0  # step 1 overloads a wheel
+    assert y[USE].max() == pytest.approx(1.0, abs=1e-9)  # that wheel slides, at its limit
+    assert init.rope_tension == pytest.approx(30e3, rel=1e-3)
+
+
+@pytest.mark.parametrize("slope, mu", [(100, None), (70, 0.3)])
+def test_the_parked_machine_with_the_crane_slewed_does_not_move_in_five_seconds(slope, mu):
+    changes = {"slope_percent": slope} | ({"wheel_friction": mu} if mu else {})
+    params = load_parameters("paper-fit").replace(**changes)
+    res = simulate(params, held_plan(POSES["slewed +90"]), duration=5.0, dt=2e-4)
+    moved = np.abs(res.states[:, :NQ] - res.states[0, :NQ])[:, :3].max()
+    assert moved < 1e-4  # [m]
+    assert np.ptp(res.rope_tension) < 1.0  # [N]
