@@ -191,7 +191,8 @@ def cycle_record(cycle: int, stats: RunStatistics, previous: dict[str, Any] | No
             # the farthest from the parked position in the cycle, up or down
             "farthest_mm": kf["harvester_excursion_mm"],
             "min_wheel_load_kN": kf["min_wheel_load_kN"],
-            "stability_margin_min": kf["stability_margin_min"],
+            "tip_distance_min_mm": kf["tip_distance_min_mm"],
+            "energy_margin_min": kf["energy_margin_min"],
             "winch_payout_m": kf["winch_payout_m"],  # at the cycle's end, from the start
             "winch_payout_cycle_m": kf["winch_payout_m"] - before_payout_m,
             "tipped_over": kf["tipped_over"]}

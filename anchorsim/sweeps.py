@@ -39,7 +39,8 @@ METRICS: tuple[str, ...] = (
     "rope_tension_min_kN", "rope_tension_max_kN", "rope_tension_mean_kN",
     "rope_tension_range_kN", "rope_safety_factor_min", "anchor_safety_factor_min",
     "harvester_slide_mm", "ground_slip_mm", "harvester_excursion_mm", "min_wheel_load_kN",
-    "stability_margin_min", "tipped_over", "partial", "boom_lifting_moment_max_kNm",
+    "tip_distance_min_mm", "energy_margin_min", "load_transfer_ratio_max", "moment_ratio_max",
+    "roll_peak_deg", "airborne_time_s", "tipped_over", "partial", "boom_lifting_moment_max_kNm",
     "initial_rope_tension_kN", "initial_slide_mm", "initial_friction_saturated",
     "winch_holds", "winch_hold_limit_kN",
 )

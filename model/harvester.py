@@ -49,6 +49,7 @@ from .elements import (
 )
 from .lagrange import Dynamics, MechanicalSystem, assemble
 from .parameters import MODEL_KEYS
+from .stability import stability_signals
 
 G = 9.81  # [m/s^2] standard gravity (rounded as in the paper's era of tables)
 
@@ -664,13 +665,13 @@ def build_model() -> HarvesterModel:
     lift_moment = -ca.dot(ca.cross(head_l - pivot_l, f_op), axis)
     # Side stability: gravity has no z component in the slope frame, so the machine's
     # c.g. is over a side's tipping line (the ground contacts of that side's wheels) when
-    # their z coordinates meet. The margin 1 - |N+ - N-| / (N+ + N-) is one minus the
-    # load-transfer ratio (docs/model.md): 1 with the loads shared evenly, 0 with a side
-    # unloaded; not the moment ratio 1 - M_overturning / M_restoring.
+    # their z coordinates meet; the measures of the distance to it in model.stability.
     machine = [e for e in elements if isinstance(e, MassPoint)
                and not e.name.startswith(("rope", "anchor"))]
     m_machine = sum(e.mass for e in machine)
     cg = sum((e.mass * e.position for e in machine), ca.SX.zeros(3)) / m_machine
+    stability = stability_signals(cg, [(e.mass, e.position) for e in machine], contacts,
+                                  normal_loads, R, f.omega_b, m.j_body, g_dir, G)
     n_plus, n_minus = (sum(normal_loads[side::2]) for side in (0, 1))
     z_plus, z_minus = (sum(ct[2] for ct in contacts[side::2]) / 3 for side in (0, 1))
     signals = {
@@ -690,7 +691,7 @@ def build_model() -> HarvesterModel:
         "operational_force_N": ca.norm_2(f_op),
         "boom_lifting_moment_N_m": lift_moment,
         "rope_stretch_m": stretch,
-        "stability_margin": 1 - ca.fabs(n_plus - n_minus) / ca.fmax(n_plus + n_minus, 1.0),
+        **stability,
         # > 0: the c.g. has passed over the +z (or -z) side's tipping line.
         "tip_overhang_plus_z_m": cg[2] - z_plus,
         "tip_overhang_minus_z_m": z_minus - cg[2],

@@ -27,6 +27,7 @@ from .horizon import Horizon
 from .integrate import DivergenceError, Integrator, build_integrator, integrate
 from .modes import ModalAnalysis, parked_modes
 from .parameters import ParameterError, ParameterSet, load_parameters
+from .stability import AIRBORNE_SIDE_N
 from .statics import InitialState
 from .statistics import RunStatistics
 
@@ -93,9 +94,6 @@ class TipOver:
         return f"the harvester tips over towards {self.side} at t = {self.time_s:.2f} s"
 
 
-# A side whose wheels carry less than this in total is off the ground [N] (the contact
-# force's smooth floor is 1 N per wheel).
-AIRBORNE_SIDE_N = 3.0
 
 
 def tip_over_detector(output_names: tuple[str, ...]) -> Callable[[np.ndarray], int | None]:

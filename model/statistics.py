@@ -14,6 +14,7 @@ import numpy as np
 
 from .coordinates import SLIP_X
 from .reference import TAB3
+from .stability import AIRBORNE_SIDE_N
 
 if TYPE_CHECKING:
     from .simulation import SimulationResult, TipOver
@@ -109,6 +110,8 @@ class RunStatistics:
         self.tipped: TipOver | None = None
         self.along = _Running()  # the body's displacement along the slope [m]
         self.slip = _Running()  # the wheels' mean ground slip along the slope [m]
+        self.roll = _Running()  # the body's roll from the initial equilibrium [rad]
+        self.airborne_rows = 0  # rows with a side's wheels all off the ground
         self.rows_at_set_point = 0  # rows with the pull within the winch's deadband
         self.drum_work = 0.0  # [J] the rope's work on the drum (> 0: paid out under load)
         self.brake_heat = 0.0  # [J] of it, what the brake turned into heat
@@ -124,6 +127,10 @@ class RunStatistics:
         self.along.feed(x.min(), x.max(), 0.0)
         g = ground_slip(seg)
         self.slip.feed(g.min(), g.max(), 0.0)
+        roll = seg.displacement("body_roll")
+        self.roll.feed(roll.min(), roll.max(), 0.0)
+        sides = np.minimum(seg.output("side_load_plus_z_N"), seg.output("side_load_minus_z_N"))
+        self.airborne_rows += int(np.count_nonzero(sides < AIRBORNE_SIDE_N))
         self.rows += y.shape[0]
         p = seg.params
         off = np.abs(seg.rope_tension - p.si("pretension_kN"))
@@ -168,7 +175,7 @@ class RunStatistics:
             "ground_slip_mm": float(ground_slip(last)[-1] * 1e3),
             "ground_slip_farthest_mm": float(max(-self.slip.min, self.slip.max) * 1e3),
             "min_wheel_load_kN": min(self._out(self.outputs.min, n) for n in names) * 1e-3,
-            "stability_margin_min": self._out(self.outputs.min, "stability_margin"),
+            **self.stability(),
             "tipped_over": self.tipped is not None,
             # The run ends before the crane stops (a --duration shorter than the plan's
             # moves) and not because the machine tipped: a verdict would cover less than
@@ -182,6 +189,18 @@ class RunStatistics:
             "initial_friction_saturated": bool(init.friction_saturated),
             "winch_payout_m": self._out(last.outputs[-1], "winch_payout_m"),
             **winch_hold(last.params, init.rope_tension),
+        }
+
+    def stability(self) -> dict[str, float]:
+        """The stability measures' extremes over the run (``model.stability``)."""
+        return {
+            # the closest the c.g. came to a tipping line (< 0: past it)
+            "tip_distance_min_mm": self._out(self.outputs.min, "tip_distance_m") * 1e3,
+            "energy_margin_min": self._out(self.outputs.min, "energy_margin"),
+            "load_transfer_ratio_max": self._out(self.outputs.max, "load_transfer_ratio"),
+            "moment_ratio_max": self._out(self.outputs.max, "moment_ratio"),
+            "roll_peak_deg": float(np.degrees(max(-self.roll.min, self.roll.max))),
+            "airborne_time_s": self.airborne_rows * self.last.dt,
         }
 
     def winch(self) -> dict[str, Any]:
@@ -237,7 +256,7 @@ class RunStatistics:
             "ground_slip_mm": kf["ground_slip_mm"],
             "ground_slip_farthest_mm": kf["ground_slip_farthest_mm"],
             "min_wheel_load_kN": kf["min_wheel_load_kN"],
-            "stability_margin_min": kf["stability_margin_min"],
+            "stability": self.stability(),
             "tipped_over": kf["tipped_over"],
             "tip_over": ({"time_s": tipped.time_s, "side": tipped.side,
                           "description": tipped.describe()} if tipped else None),
