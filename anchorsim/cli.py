@@ -107,7 +107,12 @@ DURATION_OPTION = click.option(
     "--duration", type=FINITE, default=None, metavar="SECONDS",
     help="Simulated time [s] of one operation, no settling added (default: the config's "
          "[task], its cycle and settling time, else the plan's duration and 2 s of "
-         "settling; longer keeps the crane still).")
+         "settling, each then on until the machine rests; longer keeps the crane still).")
+SETTLE_MAX_OPTION = click.option(
+    "--settle-max", "settle_max", type=FINITE, default=None, metavar="SECONDS",
+    help="After the last move, go on with the crane still until the machine rests, for at "
+         "most this long [s] (default: the config's [task] settle_max_s, else 30; with "
+         "--duration: none). A run that ends moving is never judged safe.")
 _REQUIREMENT_OPTIONS = (
     click.option("--required-rope-factor", "rope_safety_factor", type=FINITE, default=None,
                  metavar="N", help="Required rope margin [n_r] (breaking force / tension); "
@@ -127,6 +132,11 @@ _REQUIREMENT_OPTIONS = (
     click.option("--allow-wheel-lift-off", "allow_wheel_lift_off", is_flag=True,
                  default=None, help="Accept wheels leaving the ground (tipping over never "
                  "is)."),
+    click.option("--min-energy-margin", "min_energy_margin", type=FINITE, default=None,
+                 metavar="X",
+                 help="Smallest admissible energy margin (1 - rolling energy towards a "
+                      "tipping line / the barrier to tip over it, <= 1); default: the "
+                      "file's, else 0."),
 )
 
 
@@ -156,7 +166,7 @@ def requirement_options(f):
 
         given = {k: kwargs.pop(k) for k in ("rope_safety_factor", "anchor_safety_factor",
                                              "slide_tolerance_mm", "min_wheel_load_kN",
-                                             "allow_wheel_lift_off")}
+                                             "allow_wheel_lift_off", "min_energy_margin")}
         # Defaults from the site or config file the command reads (one language).
         site_file = kwargs.get("site_file")
         if site_file:
@@ -263,6 +273,7 @@ def plan(plan_name: str, rate_hz: float, out_dir: Path, no_plots: bool,
 @WINCH_OPTION
 @DT_OPTION
 @DURATION_OPTION
+@SETTLE_MAX_OPTION
 @click.option("--csv-rate", type=POSITIVE, default=1000.0,
               show_default=True, metavar="HZ",
               help="Sampling rate of timeseries.csv [Hz]; the parquet file has every step.")
@@ -284,13 +295,13 @@ def plan(plan_name: str, rate_hz: float, out_dir: Path, no_plots: bool,
 @requirement_options
 def simulate(config: str | None, plan_name: str, slope: float | None,
              pretension: float | None, winch: str | None, dt: float, duration: float | None,
-             csv_rate: float,
+             settle_max: float | None, csv_rate: float,
              fail_unsafe: bool, out_dir: Path, no_plots: bool, cycles: int | None,
              pause_s: float | None, return_plan: str | None, requirements) -> None:
     """Simulate one crane operation: rope tension, margins, displacements, wheel loads.
 
-    With no options: the paper's baseline (Tab. 1 parameters, Tab. 2 motion and 2 s of
-    settling after it, 0.1 ms).
+    With no options: the paper's baseline (Tab. 1 parameters, Tab. 2 motion, 2 s of
+    settling after it and then on until the machine rests, up to 30 s; 0.1 ms).
     Writes DIR/timeseries.parquet (every step), DIR/timeseries.csv (at --csv-rate),
     DIR/summary.json (key figures, Tab. 3 beside the paper, all inputs, version) and the
     plots of the paper's Fig. 2, 3, S3-S5 and S6.
@@ -305,7 +316,8 @@ def simulate(config: str | None, plan_name: str, slope: float | None,
     motion = _plan(plan_name, run)
     horizon = command_horizon(run, plan=motion, duration=duration, cycles=cycles,
                               pause_s=pause_s,
-                              back=load_plan(return_plan) if return_plan else None)
+                              back=load_plan(return_plan) if return_plan else None,
+                              settle_max=settle_max)
     run_simulation(params, motion, dt=dt, horizon=horizon, out_dir=out_dir,
                    plots=not no_plots, csv_rate=csv_rate, requirements=requirements,
                    fail_unsafe=fail_unsafe, echo=click.echo)
@@ -343,6 +355,7 @@ def modes(config: str | None, plan_name: str, slope: float | None, pretension: f
 @PLAN_OPTION
 @DT_OPTION
 @DURATION_OPTION
+@SETTLE_MAX_OPTION
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               default=Path("out/sweep"), show_default=True, metavar="DIR",
               help="Folder for sweep.csv (streamed, resumable), sweep.json and sweep.png.")
@@ -351,7 +364,8 @@ def modes(config: str | None, plan_name: str, slope: float | None, pretension: f
 @click.option("--no-plots", is_flag=True, help="Skip sweep.png.")
 @requirement_options
 def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
-          duration: float | None, out_dir: Path, workers: int | None, scheduler: str | None,
+          duration: float | None, settle_max: float | None, out_dir: Path,
+          workers: int | None, scheduler: str | None,
           no_plots: bool, requirements) -> None:
     """Simulate a cartesian product of parameter values, in parallel on Dask.
 
@@ -383,7 +397,7 @@ def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
 
     run = _run_config(config)
     params, motion = run.params, _plan(plan_name, run)
-    horizon = command_horizon(run, plan=motion, duration=duration)
+    horizon = command_horizon(run, plan=motion, duration=duration, settle_max=settle_max)
     with progress_bar("sweep", "point") as progress:
         res = run_sweep(parsed, params, motion, out_dir=out_dir, dt=dt, duration=horizon,
                         workers=workers, scheduler=scheduler, progress=progress,
@@ -403,6 +417,7 @@ def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
               metavar="START:STOP:STEP", help="Pre-tensions of the map [kN].")
 @DT_OPTION
 @DURATION_OPTION
+@SETTLE_MAX_OPTION
 @WORKERS_OPTION
 @SCHEDULER_OPTION
 @click.option("--no-map", is_flag=True, help="Only the largest safe slope, no map.")
@@ -412,7 +427,8 @@ def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
 @click.option("--no-plots", is_flag=True, help="Skip envelope.png.")
 @requirement_options
 def envelope(config: str | None, plan_name: str, slopes: str,
-             pretensions: str, dt: float, duration: float | None, workers: int | None,
+             pretensions: str, dt: float, duration: float | None,
+             settle_max: float | None, workers: int | None,
              scheduler: str | None, no_map: bool, out_dir: Path, no_plots: bool,
              requirements) -> None:
     """The safe operating envelope of a setup.
@@ -433,7 +449,8 @@ def envelope(config: str | None, plan_name: str, slopes: str,
     params, motion = run.params, _plan(plan_name, run)
     run_envelope(params, motion, requirements, parse_axis("slope_percent", slopes),
                  parse_axis("pretension_kN", pretensions), out_dir=out_dir, dt=dt,
-                 duration=command_horizon(run, plan=motion, duration=duration),
+                 duration=command_horizon(run, plan=motion, duration=duration,
+                                          settle_max=settle_max),
                  workers=workers,
                  scheduler=scheduler,
                  with_map=not no_map, plots=not no_plots, echo=click.echo)

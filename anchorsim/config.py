@@ -21,6 +21,7 @@ from anchorsim.model.parameters import (
     builtin_names,
     load_parameters,
 )
+from anchorsim.model.rest import DEFAULT_SETTLE_MAX_S
 from anchorsim.optimize.site import load_site, site_from_mapping
 from anchorsim.trajectories import MotionPlan, load_plan
 
@@ -41,13 +42,15 @@ class RunConfig:
     horizon : model.horizon.Horizon
         The task's (its cycle time, settling, cycles and pause), else the plan's own
         duration and the default settling time after it (``DEFAULT_SETTLE_S``, as the
-        optimiser's): what every command judges (``command_horizon``).
+        optimiser's), then on until the machine rests (up to ``DEFAULT_SETTLE_MAX_S``):
+        what every command judges (``command_horizon``).
     """
 
     params: ParameterSet
     plan: MotionPlan | str = DEFAULT_PLAN
     requirements: Requirements = field(default_factory=Requirements)
-    horizon: Horizon = field(default_factory=lambda: Horizon(settle_s=DEFAULT_SETTLE_S))
+    horizon: Horizon = field(default_factory=lambda: Horizon(
+        settle_s=DEFAULT_SETTLE_S, settle_max_s=DEFAULT_SETTLE_MAX_S))
     source: str | None = None  # the config file, to name in messages
     has_task: bool = False
 
@@ -76,14 +79,16 @@ def load_run_config(config: str | Path | Mapping | None) -> RunConfig:
 
 def command_horizon(run: RunConfig, *, plan: MotionPlan | None = None,
                     duration: float | None = None, cycles: int | None = None,
-                    pause_s: float | None = None, back: MotionPlan | None = None) -> Horizon:
+                    pause_s: float | None = None, back: MotionPlan | None = None,
+                    settle_max: float | None = None) -> Horizon:
     """The one horizon of every command (simulate, sweep, envelope; the optimiser reads
     the site's ``Site.horizon``): the config's task, with the command line's options.
 
     ``plan`` is the plan the command runs (a cycle time ending before its moves is
     refused); ``duration`` replaces the task's cycle and settling time (one operation that
     long);
-    ``cycles`` and ``pause_s`` replace the task's. A command line that contradicts the
+    ``cycles`` and ``pause_s`` replace the task's; ``settle_max`` the most settling the
+    run waits for rest (with ``duration``: after it). A command line that contradicts the
     file is refused, never half honoured: ``duration`` with cycles (the file's or the
     command line's), a pause or a way back without cycles.
     """
@@ -99,7 +104,7 @@ def command_horizon(run: RunConfig, *, plan: MotionPlan | None = None,
                 "or drop cycles from the file")
         if pause_s is not None or back is not None:
             raise ParameterError("--pause-s and --return-plan go with cycles")
-        return Horizon(leg_s=duration)
+        return Horizon(leg_s=duration, settle_max_s=settle_max)
     if plan is not None and task.leg_s is not None and task.leg_s + 1e-9 < plan.moves_end_time:
         raise ParameterError(
             f"the config's [task] cycle_time_s = {task.leg_s:g} s{where} ends before the moves "
@@ -110,9 +115,18 @@ def command_horizon(run: RunConfig, *, plan: MotionPlan | None = None,
         if pause_s is not None or back is not None:
             raise ParameterError("--pause-s and --return-plan go with cycles (--cycles N or "
                                  "the config's [task] cycles)")
-        return task
+        return task if settle_max is None else _with_settle_max(task, settle_max)
     return Horizon(task.leg_s, task.settle_s, count,
-                   task.pause_s if pause_s is None else pause_s, back)
+                   task.pause_s if pause_s is None else pause_s, back,
+                   task.settle_max_s if settle_max is None else settle_max)
+
+
+def _with_settle_max(task: Horizon, settle_max: float) -> Horizon:
+    if settle_max < task.settle_s:
+        raise ParameterError(
+            f"--settle-max {settle_max:g} s is below the task's settling time "
+            f"{task.settle_s:g} s ([task] settle_time_s): give at least that much")
+    return Horizon(task.leg_s, task.settle_s, task.cycles, task.pause_s, task.back, settle_max)
 
 
 def is_config_file(config: str | Path | None) -> bool:

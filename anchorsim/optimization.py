@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from anchorsim.model.judge import judge, moved_mm
-from anchorsim.model.simulation import DEFAULT_DT, SimulationResult, simulate, simulate_over
+from anchorsim.model.simulation import DEFAULT_DT, SimulationResult, simulate_over
 from anchorsim.model.statistics import PlotRows, RunStatistics, ground_slip
 from anchorsim.optimize import InfeasibleSiteError, Optimum, Site, optimize_site
 from anchorsim.optimize.evaluate import BETA_KN
@@ -128,11 +128,7 @@ def resimulate(site: Site, params: Any, plan: MotionPlan
     stats = RunStatistics(frames=False)
     horizon = dataclasses.replace(site.horizon,
                                   leg_s=max(plan.total_duration, site.cycle_time))
-    if horizon.cycles is None:
-        res = simulate(params, plan, dt=DEFAULT_DT, duration=horizon.duration_s(plan))
-        stats.feed(res)
-        return res, stats
-    rows = PlotRows(PLOT_ROWS)
+    rows = PlotRows(PLOT_ROWS)  # then on until the machine rests (site.horizon)
     for piece in simulate_over(params, plan, horizon, dt=DEFAULT_DT):
         stats.feed(piece.result)
         rows.add(piece.result)
@@ -174,6 +170,7 @@ def run_optimization(site: Site, mode: str, out_dir: Path, *, plots: bool = True
             check.params, {"requirements": req.as_dict(),
                            "task": {"plan": "plan.json", "cycle_time_s": site.cycle_time,
                                     "settle_time_s": site.settle_time,
+                                    "settle_max_s": site.horizon.settle_max_s,
                                     **({"cycles": site.cycles, "pause_s": site.pause_s or 0.0}
                                        if site.cycles is not None else {})}},
             f"anchorsim {__version__}: the optimum of site '{site.name}' "
@@ -222,6 +219,9 @@ def _advice(site: Site, opt: Optimum, kf: dict[str, Any]) -> dict[str, str]:
               "search the timing too, or give a longer cycle time or another task")
     return {
         "tip_over": timing,
+        "stability": "the machine turns towards a tipping line with more energy than the "
+                     "barrier to tip over it: " + timing.split(";")[0].replace(
+                         "keeps the machine upright", "keeps it calm enough"),
         "rope": f"a rope with a breaking force of at least {req.rope_safety_factor * peak:.1f}"
                 " kN is needed",
         "anchor": f"an anchor resisting at least {req.anchor_safety_factor * peak:.1f} kN, or "

@@ -87,7 +87,8 @@ def plot_envelope(table: pd.DataFrame, req: Requirements, title: str) -> Figure:
 
     label = table["failed"].where(~table["safe"], "safe")
     cats = sorted(set(label), key=lambda c: (c != "safe", c))
-    colours = {"safe": "#4caf50", "tip_over": "#6a1b9a", "rope": "#e53935",
+    colours = {"safe": "#4caf50", "tip_over": "#6a1b9a", "stability": "#ab47bc",
+               "rope": "#e53935",
                "anchor": "#fb8c00", "winch": "#00897b", "slide": "#1e88e5",
                "wheel_load": "#8d6e63"}
     palette = [colours.get(c, colours.get(c.split("+")[0], "#777")) for c in cats]

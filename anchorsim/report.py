@@ -52,12 +52,42 @@ def format_summary(report: dict[str, Any]) -> str:
         + ("none: lift-off allowed" if req["allow_wheel_lift_off"] else
            f"{req['min_wheel_load_kN']:g} kN") + ")",
         *_winch_lines(report.get("winch")),
+        *_stability_lines(report.get("stability"), req, "stability" in failed),
         *([f"TIPPED OVER: {report['tip_over']['description']} (the run stops there)"]
           if report.get("tip_over") else []),
+        *_rest_lines(report.get("rest"), report.get("tip_over") is not None),
         *_cycle_lines(report.get("cycles")),
         "verdict: " + verdict_line(v),
     ]
     return "\n".join(lines)
+
+
+def _stability_lines(st: dict[str, Any] | None, req: dict[str, Any], failed: bool
+                     ) -> list[str]:
+    """How close the machine came to tipping over sideways."""
+    if not st:
+        return []
+    d = st["tip_distance_min_mm"]
+    where = (f"its c.g. came within {d:.0f} mm of a tipping line" if d > 0 else
+             f"its c.g. passed a tipping line by {-d:.0f} mm")
+    return [f"stability      {where}; energy margin min {st['energy_margin_min']:.2f} "
+            f"(required {req.get('min_energy_margin', 0.0):g}) "
+            f"{'NOT MET' if failed else 'ok'}; roll up to {st['roll_peak_deg']:.1f} deg; "
+            f"a side in the air {st['airborne_time_s']:.2f} s; load transfer up to "
+            f"{st['load_transfer_ratio_max']:.2f}, moment ratio up to "
+            f"{st['moment_ratio_max']:.2f}"]
+
+
+def _rest_lines(rest: dict[str, Any] | None, tipped: bool) -> list[str]:
+    """Whether the run ended with the machine at rest."""
+    if not rest or tipped:
+        return []
+    if rest["at_rest"]:
+        return [f"at rest        {rest['settle_s']:.1f} s after the crane's last move "
+                f"(kinetic energy up to {rest['kinetic_energy_max_J']:.2g} J over the last "
+                f"{rest['window_s']:.2g} s)"]
+    return [f"STILL MOVING   {rest['settle_s']:.1f} s after the crane's last move (kinetic "
+            f"energy up to {rest['kinetic_energy_max_J']:.3g} J): the outcome is not known"]
 
 
 def _along(mm: float) -> str:

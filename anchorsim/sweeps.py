@@ -40,7 +40,8 @@ METRICS: tuple[str, ...] = (
     "rope_tension_range_kN", "rope_safety_factor_min", "anchor_safety_factor_min",
     "harvester_slide_mm", "ground_slip_mm", "harvester_excursion_mm", "min_wheel_load_kN",
     "tip_distance_min_mm", "energy_margin_min", "load_transfer_ratio_max", "moment_ratio_max",
-    "roll_peak_deg", "airborne_time_s", "tipped_over", "partial", "boom_lifting_moment_max_kNm",
+    "roll_peak_deg", "airborne_time_s", "tipped_over", "partial",
+    "still_moving", "settle_s", "rest_kinetic_energy_J", "boom_lifting_moment_max_kNm",
     "initial_rope_tension_kN", "initial_slide_mm", "initial_friction_saturated",
     "winch_holds", "winch_hold_limit_kN",
 )

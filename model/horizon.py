@@ -13,7 +13,8 @@ from anchorsim.trajectories import MotionPlan, mirrored
 from .parameters import ParameterError
 
 # [s] the crane at rest after the last move, judged too, where a task names no settling
-# time ([task] settle_time_s): the machine and the log still sway (docs/model.md).
+# time ([task] settle_time_s): the machine and the log still sway (docs/model.md). Commands
+# then go on until the machine rests, up to rest.DEFAULT_SETTLE_MAX_S.
 DEFAULT_SETTLE_S = 2.0
 
 
@@ -37,6 +38,12 @@ class Horizon:
         More rest after each leg of a cycle [s] (``[task] pause_s``).
     back : MotionPlan or None
         The way back of a cycle; None: the plan played backwards about the leg's length.
+    settle_max_s : float or None
+        None: the settling is ``settle_s``, no more. A number (>= ``settle_s``): after
+        ``settle_s`` the run goes on, the crane still, until the machine is at rest
+        (``model.rest``), up to this much settling after the last leg [s]
+        (``[task] settle_max_s``). Either way a run that ends moving is "still moving":
+        never safe.
     """
 
     leg_s: float | None = None
@@ -44,11 +51,12 @@ class Horizon:
     cycles: int | None = None
     pause_s: float = 0.0
     back: MotionPlan | None = None
+    settle_max_s: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("leg_s", "settle_s", "pause_s"):
+        for name in ("leg_s", "settle_s", "pause_s", "settle_max_s"):
             v = getattr(self, name)
-            if v is None and name == "leg_s":
+            if v is None and name in ("leg_s", "settle_max_s"):
                 continue
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v) \
                     or v < 0 or (name == "leg_s" and v == 0):
@@ -60,16 +68,29 @@ class Horizon:
             raise ParameterError(f"cycles must be a whole number >= 1, got {c!r}")
         if c is None and (self.pause_s or self.back is not None):
             raise ParameterError("a pause after each leg and a way back go with cycles")
+        if self.settle_max_s is not None and self.settle_max_s < self.settle_s:
+            raise ParameterError(
+                f"the most settling, settle_max_s = {self.settle_max_s:g} s, is below the "
+                f"settling time settle_s = {self.settle_s:g} s: give at least as much")
 
     def __hash__(self) -> int:  # a plan (the way back) is not hashable
-        return hash((self.leg_s, self.settle_s, self.cycles, self.pause_s))
+        return hash((self.leg_s, self.settle_s, self.cycles, self.pause_s, self.settle_max_s))
+
+    @property
+    def extra_settle_s(self) -> float:
+        """The settling the run may add after ``settle_s``, waiting for rest [s]."""
+        return 0.0 if self.settle_max_s is None else self.settle_max_s - self.settle_s
 
     def leg_duration(self, plan: MotionPlan) -> float:
         """One leg [s]: ``leg_s``, or the plan's own duration."""
         return plan.total_duration if self.leg_s is None else float(self.leg_s)
 
+    def max_duration_s(self, plan: MotionPlan) -> float:
+        """The longest the run may last, waiting for rest [s]."""
+        return self.duration_s(plan) + self.extra_settle_s
+
     def duration_s(self, plan: MotionPlan) -> float:
-        """The whole horizon [s]."""
+        """The whole horizon [s] (at its shortest: with ``settle_s`` of settling)."""
         leg = self.leg_duration(plan)
         if self.cycles is None:
             return leg + self.settle_s
@@ -87,7 +108,8 @@ class Horizon:
 
     def as_dict(self) -> dict[str, Any]:
         """For result files (``summary.json``, ``sweep.json``)."""
-        return {"leg_s": self.leg_s, "settle_s": self.settle_s, "cycles": self.cycles,
+        return {"leg_s": self.leg_s, "settle_s": self.settle_s,
+                "settle_max_s": self.settle_max_s, "cycles": self.cycles,
                 "pause_s": self.pause_s,
                 "back": None if self.back is None else self.back.name}
 

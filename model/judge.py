@@ -6,6 +6,9 @@ table judge with this module, so the same inputs get the same answer everywhere.
 Criteria, in the order a verdict ranks them (a safety margin before a comfort one):
 
 * ``tip_over`` - the machine tipped over (never allowed);
+* ``stability`` - the energy margin (model/stability.py: 1 - the kinetic energy of the
+  machine turning towards its closest tipping line / the potential barrier to tip over it)
+  stays at least ``min_energy_margin`` over the whole run;
 * ``rope`` - n_r,min = T_r / S_max >= [n_r] (paper eqn. 17);
 * ``anchor`` - n_at,min >= [n_at] (eqn. 18, the pull's angle to the stem);
 * ``winch`` - the winch holds the parked machine (the pull it needs is within what the
@@ -19,7 +22,8 @@ Criteria, in the order a verdict ranks them (a safety margin before a comfort on
   allowed.
 
 A run that could not be computed is never judged unsafe: its verdict is "not computed".
-A run shorter than the crane's motion is never judged safe: its verdict is "partial".
+A run shorter than the crane's motion is never judged safe: its verdict is "partial"; nor
+is a run that ends with the machine still moving (model/rest.py): "still moving".
 """
 
 from __future__ import annotations
@@ -29,10 +33,12 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
 
-CRITERIA: tuple[str, ...] = ("tip_over", "rope", "anchor", "winch", "slide", "wheel_load")
-SAFETY_CRITERIA: tuple[str, ...] = ("tip_over", "rope", "anchor")
+CRITERIA: tuple[str, ...] = ("tip_over", "stability", "rope", "anchor", "winch", "slide",
+                             "wheel_load")
+SAFETY_CRITERIA: tuple[str, ...] = ("tip_over", "stability", "rope", "anchor")
 NOT_COMPUTED = "not computed"
 PARTIAL = "partial"
+STILL_MOVING = "still moving"
 
 
 @dataclass(frozen=True)
@@ -51,6 +57,14 @@ class Requirements:
         Smallest admissible load on any wheel [kN].
     allow_wheel_lift_off : bool
         Accept wheels leaving the ground (the tip-over criterion still holds).
+    min_energy_margin : float
+        Smallest admissible energy margin over the run (<= 1). Default 0: the machine
+        never turns towards a tipping line with more energy than it takes to lift its c.g.
+        over it; below 0 it stayed up only because something else (its tyres, its far
+        wheels landing) took the energy, too close to call with this model's idealised
+        running gear. Not higher by default: with lift-off not allowed the far side stays
+        down and the barrier is tens of kJ, so the wheel-load requirement already keeps the
+        margin near 1; it is the requirement that holds when lift-off is allowed.
     """
 
     rope_safety_factor: float = 2.0
@@ -58,6 +72,7 @@ class Requirements:
     slide_tolerance_mm: float = 10.0
     min_wheel_load_kN: float = 0.5
     allow_wheel_lift_off: bool = False
+    min_energy_margin: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("rope_safety_factor", "anchor_safety_factor"):
@@ -68,6 +83,9 @@ class Requirements:
             v = getattr(self, name)
             if not (_number(v) and v >= 0):
                 raise ValueError(f"requirement '{name}' must be a number >= 0, got {v!r}")
+        m = self.min_energy_margin
+        if not (_number(m) and m <= 1):
+            raise ValueError(f"requirement 'min_energy_margin' must be a number <= 1, got {m!r}")
         if not isinstance(self.allow_wheel_lift_off, bool):
             raise ValueError("requirement 'allow_wheel_lift_off' must be true or false, got "
                              f"{self.allow_wheel_lift_off!r}")
@@ -141,9 +159,24 @@ def judge(figures: Mapping[str, Any], req: Requirements, error: str | None = Non
         failed.append(PARTIAL)
         reasons.append("partial run: it ends before the crane's last move does, so no "
                        "verdict covers the operation (simulate at least the plan's duration)")
+    if bool(figures.get("still_moving", False)):
+        failed.append(STILL_MOVING)
+        reasons.append(
+            f"still moving {float(figures.get('settle_s', 0.0)):.1f} s after the crane's last "
+            f"move (kinetic energy up to {float(figures.get('rest_kinetic_energy_J', 0.0)):.3g}"
+            " J): the run ends before the machine rests, so no verdict covers the outcome "
+            "(allow more settling: [task] settle_max_s or --settle-max)")
     if bool(figures.get("tipped_over", False)):
         failed.append("tip_over")
         reasons.append(str(figures.get("tip_over_description") or "the harvester tips over"))
+    margin = figures.get("energy_margin_min")  # (an older sweep's rows have none)
+    if (margin is not None and not bool(figures.get("tipped_over", False))
+            and float(margin) < req.min_energy_margin):
+        failed.append("stability")
+        reasons.append(f"energy margin {float(margin):.2f} < {req.min_energy_margin:g}: the "
+                       "machine turned towards a tipping line with more energy than the "
+                       "barrier to tip over it" if float(margin) < 0 else
+                       f"energy margin {float(margin):.2f} < {req.min_energy_margin:g}")
     n_r, n_at = figures["rope_safety_factor_min"], figures["anchor_safety_factor_min"]
     if n_r < req.rope_safety_factor:
         failed.append("rope")
@@ -169,5 +202,6 @@ def judge(figures: Mapping[str, Any], req: Requirements, error: str | None = Non
     return Verdict(not failed, tuple(failed), tuple(reasons), req)
 
 
-__all__ = ["CRITERIA", "NOT_COMPUTED", "PARTIAL", "SAFETY_CRITERIA", "Requirements", "Verdict",
+__all__ = ["CRITERIA", "NOT_COMPUTED", "PARTIAL", "SAFETY_CRITERIA", "STILL_MOVING", "Requirements",
+           "Verdict",
            "judge", "moved_mm"]

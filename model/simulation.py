@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cache
 from typing import Any
 
@@ -27,6 +27,7 @@ from .horizon import Horizon
 from .integrate import DivergenceError, Integrator, build_integrator, integrate
 from .modes import ModalAnalysis, parked_modes
 from .parameters import ParameterError, ParameterSet, load_parameters
+from .rest import RestProbe, RestState
 from .stability import AIRBORNE_SIDE_N
 from .statics import InitialState
 from .statistics import RunStatistics
@@ -154,6 +155,9 @@ class SimulationResult:
         its own rows and the run's initial state here.
     plan_t0 : float
         When ``plan`` starts [s] (a later cycle's leg starts after the earlier ones).
+    rest : RestState or None
+        On a run's last piece: how still the machine was at its end (``model.rest``);
+        None on the other pieces and on a run that tipped over.
     """
 
     time: np.ndarray
@@ -169,6 +173,7 @@ class SimulationResult:
     tipped: TipOver | None = None
     reference: np.ndarray | None = None
     plan_t0: float = 0.0
+    rest: RestState | None = None
     _frame: dict = field(default_factory=dict, repr=False, compare=False)
 
     def output(self, name: str) -> np.ndarray:
@@ -432,15 +437,40 @@ def _segments(run: _Run, segment_steps: int,
     """The run of ``run.plan`` in segments (one leg from the initial equilibrium)."""
     yield from _leg(run, run.plan, run.init.x0, 0, run.n_steps, segment_steps,
                     lambda d: progress(d, run.n_steps) if progress else None,
-                    whole=segment_steps >= run.n_steps)
+                    whole=segment_steps >= run.n_steps, settling=_Settling.of(run, run.plan))
+
+
+@dataclass
+class _Settling:
+    """The watch on a run's last leg: a ``RestProbe`` fed its rows, and how many steps the
+    leg may grow by in chunks of ``chunk`` until the machine rests (0: not at all)."""
+
+    probe: RestProbe
+    grow_to: int = 0
+    chunk: int = 1
+
+    @classmethod
+    def of(cls, run: _Run, plan: MotionPlan, grow_to: int = 0) -> _Settling:
+        u = plan_inputs(plan)(np.array([plan.total_duration]))[0].copy()
+        u[4:] = 0.0  # the crane still after its last move
+        probe = RestProbe(run.model.energy, run.init.p, u, run.dt, plan.moves_end_time)
+        return cls(probe, grow_to, max(1, round(probe.thresholds.window_s / run.dt)))
+
+    def more(self, done: int, state: RestState) -> int:
+        """Steps to add after ``done`` steps of the leg (0: the leg ends here)."""
+        if state.at_rest or done >= self.grow_to:
+            return 0
+        return min(self.chunk, self.grow_to - done)
 
 
 def _leg(run: _Run, plan: MotionPlan, x: np.ndarray, start: int, n_steps: int,
-         segment_steps: int, report: Callable[[int], None], whole: bool = False
-         ) -> Iterator[SimulationResult]:
+         segment_steps: int, report: Callable[[int], None], whole: bool = False,
+         settling: _Settling | None = None) -> Iterator[SimulationResult]:
     """``n_steps`` steps of ``plan`` from state ``x`` at step ``start`` of the run (the
     plan's time 0), in segments of whole blocks (the pieces take exactly the steps of one
-    long run). Each segment holds its new rows only; the run's first also t = 0."""
+    long run). Each segment holds its new rows only; the run's first also t = 0. With
+    ``settling`` (a run's last leg) the last segment says how still the machine was at
+    its end, and the leg grows until it rests, up to ``settling.grow_to`` steps."""
     B = run.integ.steps
     per = max(B, -(-segment_steps // B) * B)  # rounded up: simulate() takes one segment
     inputs = plan_inputs(plan)
@@ -469,13 +499,24 @@ def _leg(run: _Run, plan: MotionPlan, x: np.ndarray, start: int, n_steps: int,
             states, outputs, time = X[1:], Y, time[1:]
         # Stopped early, or tipped on the segment's very last step: the last row says.
         tipped = tip_over(time, outputs, run.model.output_names)
-        yield SimulationResult(
+        seg = SimulationResult(
             time=time, states=states, outputs=outputs, output_names=run.model.output_names,
             initial=run.init, params=run.params, plan=plan, dt=run.dt, modal=run.modal,
             compiled=run.integ.compiled, tipped=tipped, reference=reference, plan_t0=t_plan)
         if tipped is not None:
+            yield seg
             return
         x, done = X[-1], done + n
+        if settling is not None:
+            settling.probe.feed(time - t_plan, states)
+            if done >= n_steps:
+                state = settling.probe.state()
+                more = settling.more(done, state)
+                if more:
+                    n_steps += more
+                else:
+                    seg = replace(seg, rest=state)
+        yield seg
 
 
 @dataclass(frozen=True)
@@ -540,8 +581,9 @@ def simulate_over(
     if horizon.cycles is None:
         loaded = plan if isinstance(plan, MotionPlan) else load_plan(plan or "paper")
         run = _prepare(params, loaded, dt, horizon.duration_s(loaded), compile)
+        extra = _extra_steps(horizon, loaded, run.dt)
         return CycleRun(run, [("there", run.plan)], [run.n_steps], 1, 0.0, segment_steps,
-                        progress, one_leg=True)
+                        progress, one_leg=True, extra_settle_steps=extra)
     run = _prepare(params, plan, dt, None, compile)
     there, back = horizon.legs(run.plan)
     check_within(back, crane_limits(run.params.values), f"return plan '{back.name}'")
@@ -559,7 +601,16 @@ def simulate_over(
                for _, p in legs]
     step_count(horizon.duration_s(there), run.dt, f"{horizon.cycles} cycles")
     return CycleRun(run, legs, lengths, horizon.cycles, float(horizon.pause_s), segment_steps,
-                    progress, settle_steps=round(horizon.settle_s / run.dt))
+                    progress, settle_steps=round(horizon.settle_s / run.dt),
+                    extra_settle_steps=_extra_steps(horizon, there, run.dt))
+
+
+def _extra_steps(horizon: Horizon, plan: MotionPlan, dt: float) -> int:
+    """The steps a run may add waiting for rest (``Horizon.settle_max_s``), checked."""
+    if horizon.settle_max_s is None:
+        return 0
+    step_count(horizon.max_duration_s(plan), dt, "a run with its most settling")
+    return round(horizon.extra_settle_s / dt)
 
 
 class CycleRun:
@@ -570,10 +621,10 @@ class CycleRun:
     def __init__(self, run: _Run, legs: list, lengths: list[int], cycles: int,
                  pause_s: float, segment_steps: int,
                  progress: Callable[[int, int], None] | None, settle_steps: int = 0,
-                 one_leg: bool = False) -> None:
+                 one_leg: bool = False, extra_settle_steps: int = 0) -> None:
         self._run, self._legs, self._lengths = run, legs, lengths
         self.cycles, self.pause_s = cycles, pause_s
-        self._settle = settle_steps
+        self._settle, self._extra = settle_steps, extra_settle_steps
         self.total_steps = cycles * sum(lengths) + settle_steps
         self._segment_steps, self._progress = segment_steps, progress
         self._one_leg = one_leg
@@ -588,19 +639,25 @@ class CycleRun:
 
     def __iter__(self) -> Iterator[CycleSegment]:
         run, total, progress = self._run, self.total_steps, self._progress
-        report = (lambda d: progress(d, total)) if progress else (lambda d: None)
+        # Waiting for rest runs past the total it started with: the bar grows with it.
+        report = (lambda d: progress(d, max(total, d))) if progress else (lambda d: None)
         if self._one_leg:  # one operation: a whole run in one segment when it fits
+            settling = _Settling.of(run, run.plan, total + self._extra)
             for seg in _leg(run, run.plan, run.init.x0, 0, total, self._segment_steps,
-                            report, whole=self._segment_steps >= total):
+                            report, whole=self._segment_steps >= total and not self._extra,
+                            settling=settling):
                 yield CycleSegment(0, "there", seg)
             return
         x, start = run.init.x0, 0
         for c in range(self.cycles):
             for i, ((leg, p), n) in enumerate(zip(self._legs, self._lengths, strict=True)):
+                settling = None
                 if c == self.cycles - 1 and i == len(self._legs) - 1:
                     n += self._settle  # the settling after the last leg
+                    settling = _Settling.of(run, p, n + self._extra)
                 seg = None
-                for seg in _leg(run, p, x, start, n, self._segment_steps, report):
+                for seg in _leg(run, p, x, start, n, self._segment_steps, report,
+                                settling=settling):
                     yield CycleSegment(c, leg, seg)
                     if seg.tipped is not None:
                         return

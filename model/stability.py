@@ -12,7 +12,9 @@ line the machine is closest to:
   across gravity g' = g, MODEL.md's formula);
 * ``roll_kinetic_energy_J`` T = 1/2 I w^2: the machine turning about the line, w the
   body's rate about it, I the machine's inertia about it (its mass points and the body's
-  own inertia; not the crane's slewing inertia beyond its c.g.);
+  own inertia; not the crane's slewing inertia beyond its c.g.); 0 while it turns away
+  from the line (chosen where MODEL.md is silent: turning away it cannot tip over that
+  line, and the energy it has then comes back as potential the barrier already counts);
 * ``energy_margin`` 1 - T / dV: 1 at rest, 0 with as much energy as the barrier, negative
   when it tips unless something else stops it; -1 with the c.g. past the line (clipped
   at -1);
@@ -80,7 +82,12 @@ def stability_signals(cg: ca.SX, mass_points: list, contacts: list, normal_loads
         for m, pos in mass_points:
             r = pos - side["p"]
             inertia += m * ca.sumsqr(r - ca.dot(r, e) * e)
-        t_line = 0.5 * inertia * ca.dot(omega, e) ** 2
+        # Only a turn towards the line threatens to tip over it: turning away, the c.g.
+        # rises on the inside and the energy comes back as the turn reverses, towards it.
+        w_e = ca.dot(omega, e)
+        r_cg = cg - side["p"]
+        towards = w_e * ca.dot(ca.cross(e, r_cg - ca.dot(r_cg, e) * e), side["across"]) < 0
+        t_line = ca.if_else(towards, 0.5 * inertia * w_e**2, 0.0)
         margin = ca.if_else(d > 0, ca.fmax(1 - t_line / ca.fmax(barrier, 1e-9), -1.0), -1.0)
         m_restoring = 0
         for m, pos in mass_points:

@@ -7,6 +7,7 @@ segment by segment, so both report the same numbers (tested).
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
@@ -17,6 +18,7 @@ from .reference import TAB3
 from .stability import AIRBORNE_SIDE_N
 
 if TYPE_CHECKING:
+    from .rest import RestState
     from .simulation import SimulationResult, TipOver
 
 
@@ -112,6 +114,7 @@ class RunStatistics:
         self.slip = _Running()  # the wheels' mean ground slip along the slope [m]
         self.roll = _Running()  # the body's roll from the initial equilibrium [rad]
         self.airborne_rows = 0  # rows with a side's wheels all off the ground
+        self.rest: RestState | None = None  # how still the machine was at the end
         self.rows_at_set_point = 0  # rows with the pull within the winch's deadband
         self.drum_work = 0.0  # [J] the rope's work on the drum (> 0: paid out under load)
         self.brake_heat = 0.0  # [J] of it, what the brake turned into heat
@@ -145,6 +148,8 @@ class RunStatistics:
                             reference=seg.states[0] if seg.reference is None
                             else seg.reference)
         self.tipped = seg.tipped
+        if seg.rest is not None:
+            self.rest = seg.rest
 
     def _out(self, which: np.ndarray, name: str) -> float:
         return float(which[self.last.output_names.index(name)])
@@ -182,6 +187,12 @@ class RunStatistics:
             # the operation.
             "partial": bool(self.tipped is None and t_end - last.plan_t0
                             < last.plan.moves_end_time - 0.5 * last.dt),
+            # Ended with the machine still moving (model.rest): the outcome is not known.
+            "still_moving": bool(self.tipped is None and self.rest is not None
+                                 and not self.rest.at_rest and self.rest.window_s > 0),
+            "settle_s": self.rest.settle_s if self.rest is not None else 0.0,
+            "rest_kinetic_energy_J": (self.rest.kinetic_energy_J if self.rest is not None
+                                      and math.isfinite(self.rest.kinetic_energy_J) else 0.0),
             "boom_lifting_moment_max_kNm": self._out(self.outputs.max, "boom_lifting_moment_N_m")
             * 1e-3,
             "initial_rope_tension_kN": init.rope_tension * 1e-3,
@@ -257,6 +268,7 @@ class RunStatistics:
             "ground_slip_farthest_mm": kf["ground_slip_farthest_mm"],
             "min_wheel_load_kN": kf["min_wheel_load_kN"],
             "stability": self.stability(),
+            "rest": self.rest.as_dict() if self.rest is not None else None,
             "tipped_over": kf["tipped_over"],
             "tip_over": ({"time_s": tipped.time_s, "side": tipped.side,
                           "description": tipped.describe()} if tipped else None),

@@ -15,6 +15,7 @@
     slide_tolerance_mm = 10
     min_wheel_load_kN = 0.5       # every wheel keeps at least this load ...
     allow_wheel_lift_off = false  # ... unless lift-off is accepted
+    min_energy_margin = 0.0       # 1 - rolling energy towards a tipping line / barrier
     [optimize]
     pretension_min_kN = 5
     pretension_max_kN = 40
@@ -23,6 +24,7 @@
     plan = "paper"                # the baseline motion: a built-in plan or a plan file
     cycle_time_s = 8.5            # default: the baseline plan's duration
     settle_time_s = 2.0           # also judged: this long after the cycle (residual sway)
+    settle_max_s = 30.0           # then on until the machine rests, at most this long
     [links.boom]                  # machine limits and the move, per link
     start_deg = 10, end_deg = 40, max_speed_deg_s = 10, ...
     [[task.rule]]                 # optional ordering
@@ -56,6 +58,7 @@ from anchorsim.model.parameters import (
     read_toml,
     species_parameters,
 )
+from anchorsim.model.rest import DEFAULT_SETTLE_MAX_S
 from anchorsim.trajectories import (
     BUILTIN_PLANS,
     LINK_BY_NAME,
@@ -285,7 +288,8 @@ def site_requirements(data: dict[str, Any], source: str) -> Requirements:
     """A file's ``[requirements]`` table (defaults: ``Requirements()``)."""
     req = data.get("requirements", {})
     _only(req, ("rope_safety_factor", "anchor_safety_factor", "slide_tolerance_mm",
-                "min_wheel_load_kN", "allow_wheel_lift_off"), f"{source} [requirements]")
+                "min_wheel_load_kN", "allow_wheel_lift_off", "min_energy_margin"),
+          f"{source} [requirements]")
     lift = req.get("allow_wheel_lift_off", False)
     if not isinstance(lift, bool):
         raise ParameterError(f"{source} [requirements] allow_wheel_lift_off: true or false")
@@ -299,7 +303,17 @@ def site_requirements(data: dict[str, Any], source: str) -> Requirements:
                                 f"{source} [requirements] slide_tolerance_mm", 0.0, False),
         min_wheel_load_kN=_num(req.get("min_wheel_load_kN", d.min_wheel_load_kN),
                                f"{source} [requirements] min_wheel_load_kN", 0.0, False),
-        allow_wheel_lift_off=lift)
+        allow_wheel_lift_off=lift,
+        min_energy_margin=_margin(req.get("min_energy_margin", d.min_energy_margin),
+                                  f"{source} [requirements] min_energy_margin"))
+
+
+def _margin(value: Any, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not _finite(value) \
+            or value > 1:
+        raise ParameterError(f"{where}: expected a finite number <= 1 (1: the machine never "
+                             f"turns towards a tipping line at all), got {value!r}")
+    return float(value)
 
 
 def _check_reach(baseline: MotionPlan, links: dict[str, LinkLimits], params: ParameterSet,
@@ -420,7 +434,8 @@ def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None =
             raise ParameterError(f"{source} [optimize] {key} = {value:g} kN: {exc}") from None
 
     task = tables.get("task", {})
-    _only(task, ("plan", "cycle_time_s", "settle_time_s", "rule", "cycles", "pause_s"),
+    _only(task, ("plan", "cycle_time_s", "settle_time_s", "settle_max_s", "rule", "cycles",
+                 "pause_s"),
           f"{source} [task]")
     cycles = task.get("cycles")
     if cycles is not None and (isinstance(cycles, bool) or not isinstance(cycles, int)
@@ -464,6 +479,8 @@ def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None =
             "long")
     settle = _num(task.get("settle_time_s", DEFAULT_SETTLE_S), f"{source} [task] settle_time_s",
                   0.0, False)
+    settle_max = _num(task.get("settle_max_s", max(DEFAULT_SETTLE_MAX_S, settle)),
+                      f"{source} [task] settle_max_s", settle, False)
     _check_reach(baseline, links, params, source)
     rules = []
     for i, r in enumerate(task.get("rule", [])):
@@ -489,5 +506,5 @@ def site_from_mapping(data: dict[str, Any], source: str, base_dir: Path | None =
         name=Path(source).stem if base_dir is not None else source,
         cycles=cycles, pause_s=pause, has_task="task" in tables or bool(given),
         horizon=Horizon(cycle if "cycle_time_s" in task else None, settle, cycles,
-                        pause or 0.0),
+                        pause or 0.0, settle_max_s=settle_max),
     )

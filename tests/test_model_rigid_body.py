@@ -190,7 +190,8 @@ def test_a_machine_past_its_static_tipping_limit_tips_over_and_one_within_does_n
         assert "tips over towards +z" in res.tipped.describe()
     else:
         assert res.tipped is None and res.time[-1] == pytest.approx(16.0)
-        assert res.summary()["stability_margin_min"] > 0.0
+        stability = res.summary()["stability"]
+        assert stability["tip_distance_min_mm"] > 0.0 and stability["energy_margin_min"] > 0.0
 
 
 def test_newtons_law_total_momentum_change_equals_the_external_impulse():

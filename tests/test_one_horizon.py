@@ -48,7 +48,9 @@ def test_simulate_sweep_envelope_and_the_optimiser_judge_the_same_run(site, tmp_
                  "--out", str(sim)]) in (EXIT_OK,)
     summary = json.loads((sim / "summary.json").read_text())
     duration = 2 * 2 * (2.5 + 0.1) + 0.4  # 2 cycles there and back, then the settling
-    assert summary["provenance"]["inputs"]["duration_s"] == pytest.approx(duration)
+    ran = summary["provenance"]["inputs"]["duration_s"]  # then on until it rests
+    assert duration - 1e-9 <= ran <= duration + 30.0 - 0.4 + 1e-9
+    assert summary["rest"]["at_rest"] or summary["verdict"]["failed"][0] == "still moving"
     assert len(summary["cycles"]) == 2
     moved = summary["provenance"]["inputs"]["plan"]["links"]["boom"]
     assert (moved["start_deg"], moved["end_deg"]) == pytest.approx((10, 25))  # [links] win
@@ -172,8 +174,11 @@ def test_fuzz_simulate_and_sweep_agree_on_any_task(tmp_path_factory, cycles, set
     summary = json.loads((sim / "summary.json").read_text())
     legs = 1 if cycles is None else 2 * cycles
     duration = legs * (2.5 + (pause if cycles else 0.0)) + settle
-    assert summary["provenance"]["inputs"]["duration_s"] == pytest.approx(duration)
+    ran = summary["provenance"]["inputs"]["duration_s"]  # then on until it rests
+    assert duration - 1e-9 <= ran <= duration + 30.0 - settle + 1e-9
+    # The optimiser's NLP runs the least horizon; its check waits for rest as simulate does.
     assert site_horizon(load_site(f)).duration == pytest.approx(duration)
+    assert load_site(f).horizon.settle_max_s == 30.0
     sw = folder / "sweep"
     assert main(["sweep", "slope_percent", str(slope), "--config", str(f), "--dt", "1e-3",
                  "--workers", "1", "--no-plots", "--out", str(sw)]) == EXIT_OK

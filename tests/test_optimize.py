@@ -320,7 +320,9 @@ def test_timing_optimum_lowers_the_peak_and_keeps_the_machine_limits(tmp_path):
     assert peak == pytest.approx(opt.measures["true_peak_kN"], rel=0.01)  # 0.1 ms vs NLP
     # Judged beyond the cycle too (the boom stops hard just before it, and the residual
     # sway after the stop raised the tension above the in-cycle peak when it was not).
-    assert res.check.time[-1] == pytest.approx(site.cycle_time + site.settle_time)
+    # the check runs the cycle, the settling and on until the machine rests
+    assert (site.cycle_time + site.settle_time - 1e-9 <= res.check.time[-1]
+            <= site.cycle_time + site.horizon.settle_max_s + 1e-9)
     for n in LINK_NAMES:
         m, lim, prof = opt.plan.links[n], site.links[n], opt.plan.profiles[n]
         assert prof.end_time <= site.cycle_time + 1e-9
