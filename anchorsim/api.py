@@ -278,7 +278,8 @@ def run_modes(params: ParameterSet, plan: MotionPlan | str):
     start pose): a ``model.modes`` modal analysis."""
     from anchorsim.model.modes import parked_modes
     from anchorsim.model.simulation import compiled_integrator, parked_inputs
+    from anchorsim.model.topology import topology_of
 
     plan = plan if isinstance(plan, MotionPlan) else load_plan(plan)
-    model, _ = compiled_integrator()
+    model, _ = compiled_integrator(True, topology_of(params))
     return parked_modes(model, params, parked_inputs(plan))[2]

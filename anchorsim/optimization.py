@@ -108,12 +108,14 @@ def check_resimulation_memory(site: Site) -> None:
     cycles are re-simulated in streamed segments)."""
     from anchorsim.model.parameters import ParameterError
     from anchorsim.model.simulation import compiled_integrator, memory_budget_bytes, step_bytes
+    from anchorsim.model.topology import topology_of
 
     if site.horizon.cycles is not None:
         return
     seconds = max(site.baseline.total_duration, site.cycle_time) + site.settle_time
     n = round(seconds / DEFAULT_DT)
-    need, budget = n * step_bytes(*compiled_integrator()), memory_budget_bytes()
+    need, budget = (n * step_bytes(*compiled_integrator(True, topology_of(site.params))),
+                    memory_budget_bytes())
     if need > budget:
         raise ParameterError(
             f"the optimum's check over {seconds:g} s at {DEFAULT_DT:g} s ({n} steps) takes "

@@ -411,6 +411,17 @@ def _is_number(v: Any) -> bool:
     return True
 
 
+def _topology(params: ParameterSet, point: dict[str, float]) -> Any:
+    """The model topology a sweep point asks for (the base's if the point is bad: it
+    fails in its own row)."""
+    from anchorsim.model.topology import topology_of
+
+    try:
+        return topology_of(params.replace(**point))
+    except Exception:
+        return topology_of(params)
+
+
 def _run_dask(todo: list[dict[str, float]], params: ParameterSet, plan: MotionPlan,
               dt: float, duration: float | Horizon | None, workers: int | None,
               scheduler: str | None,
@@ -422,7 +433,10 @@ def _run_dask(todo: list[dict[str, float]], params: ParameterSet, plan: MotionPl
     from anchorsim.model.simulation import compiled_integrator
 
     logging.getLogger("distributed").setLevel(logging.WARNING)
-    compiled_integrator()  # compile once here: the workers load it from the disk cache
+    # Compile once here, for each topology the points ask for: the workers load it from the
+    # disk cache.
+    for topology in {_topology(params, point) for point in todo}:
+        compiled_integrator(True, topology)
     if scheduler:
         client, cluster = Client(scheduler), None
     else:
@@ -480,15 +494,16 @@ def _knees(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan) -> lis
     combos = sweep_points(others) if others else [{}]
     if len(combos) > 50:
         return []
-    from anchorsim.model.simulation import compiled_integrator, parked_inputs
+    from anchorsim.model.harvester import model_for
+    from anchorsim.model.simulation import parked_inputs
     from anchorsim.model.statics import knee_slope
 
-    model, _ = compiled_integrator()
     u0 = parked_inputs(plan)
     out = []
     for c in combos:
         try:
-            k = knee_slope(model, params.replace(source="sweep", **c), u0)
+            point = params.replace(source="sweep", **c)
+            k = knee_slope(model_for(point), point, u0)
         except Exception:  # reported as unknown, the sweep itself stands
             k = float("nan")
         out.append({**c, "knee_slope_percent": k if math.isfinite(k) else None,

@@ -13,14 +13,24 @@ import numpy as np
 
 from anchorsim import __version__
 from anchorsim.model.harvester import G
+from anchorsim.model.horizon import Horizon
 from anchorsim.model.modes import parked_modes, rk4_step_bound
 from anchorsim.model.parameters import load_parameters
 from anchorsim.model.plotting import fig_rope_tension
-from anchorsim.model.simulation import compiled_integrator, parked_inputs, simulate
+from anchorsim.model.rest import DEFAULT_SETTLE_MAX_S
+from anchorsim.model.simulation import (
+    compiled_integrator,
+    parked_inputs,
+    simulate,
+    simulate_over,
+)
+from anchorsim.model.statistics import PlotRows, RunStatistics
+from anchorsim.model.topology import topology_of
 from anchorsim.trajectories import load_plan
 
 DOCS = Path(__file__).parent
 SETS = ("paper", "paper-fit")
+JUDGED = Horizon(settle_s=2.0, settle_max_s=DEFAULT_SETTLE_MAX_S)  # what commands judge
 
 
 def static_need_kN(name: str) -> float:
@@ -48,7 +58,7 @@ def fig4_section(img: Path) -> tuple[list[str], dict]:
     tables, knees = {}, {}
     for name in SETS:
         res = run_sweep([axis], load_parameters(name), plan, out_dir=None, workers=2,
-                        plots=False)
+                        plots=False, duration=JUDGED)
         tables[name], knees[name] = res.table, res.knees[0]["knee_slope_percent"]
     moment = run_sweep([parse_axis("slope_percent", "27:100:73")], load_parameters("paper-fit"),
                        plan, out_dir=None, workers=1, plots=False).table
@@ -161,24 +171,45 @@ SENSITIVITY = (  # (parameter, values): the reconstructed values the side stabil
 
 
 def end_pose_stability(name_or_params, plan) -> float:
-    """Static side-stability use in the plan's end pose: M_overturning / M_restoring
-    = 1 - stability_margin of the machine at rest there."""
+    """The moment ratio M_overturning / M_restoring of the machine at rest in the plan's
+    end pose (model/stability.py)."""
+    from anchorsim.model.harvester import model_for
     from anchorsim.model.statics import initial_state
 
-    model, _ = compiled_integrator()
     params = (load_parameters(name_or_params) if isinstance(name_or_params, str)
               else name_or_params)
+    model = model_for(params)
     u = parked_inputs(plan).copy()
     for i, link in enumerate(("column", "boom", "handle", "telescope")):
         u[i] = plan.links[link].end
     init = initial_state(model, params, u)
     y = dict(zip(model.output_names, model.outputs(init.x0, u, init.p).full().ravel(),
                  strict=True))
-    return 1.0 - y["stability_margin"]
+    return float(y["moment_ratio"])
 
 
-def stability_section(runs: dict, img: Path) -> list[str]:
-    """Tip-over: what the baseline does, the end pose's static use, and what drives it."""
+def judged(params, plan="paper", horizon: Horizon = JUDGED, keep: bool = True):
+    """The run every command judges (the plan, 2 s and on until the machine rests): its
+    statistics, and with ``keep`` its rows (every k-th beyond 200,000)."""
+    stats, rows = RunStatistics(frames=keep), PlotRows(200_000)
+    for piece in simulate_over(params, plan, horizon):
+        stats.feed(piece.result)
+        if keep:
+            rows.add(piece.result)
+    return (rows.result()[0] if keep else None), stats
+
+
+def _outcome(stats) -> str:
+    if stats.tipped is not None:
+        return f"tips at {stats.tipped.time_s:.2f} s"
+    kf = stats.key_figures()
+    return ("still moving" if kf["still_moving"] else
+            f"rests {kf['settle_s']:.1f} s after the moves")
+
+
+def stability_section(runs: dict, stats: dict, img: Path) -> list[str]:
+    """Tip-over: what the baseline does, the end pose's static moment ratio, what drives
+    it, and how far each case misses or clears the edge, on full horizons."""
     import matplotlib.pyplot as plt
 
     plan = load_plan("paper")
@@ -186,64 +217,79 @@ def stability_section(runs: dict, img: Path) -> list[str]:
     rows, static = [], {n: end_pose_stability(n, plan) for n in SETS}
     fig, axs = plt.subplots(2, 3, figsize=(13, 7), constrained_layout=True)
     for ax, (key, values) in zip(axs.ravel(), SENSITIVITY, strict=True):
-        use, t_tip = [], []
+        ratio, closest = [], []
         for v in values:
             params = base.replace(**{key: v})
-            use.append(end_pose_stability(params, plan))
-            res = simulate(params, "paper")
-            t_tip.append(res.tipped.time_s if res.tipped else math.nan)
-            rows.append((key, v, use[-1], res.summary()["stability_margin_min"], t_tip[-1]))
-        ax.plot(values, use, "o-", label="static use in the end pose")
-        ax.axhline(1.0, color="C3", ls="--", lw=0.8)
-        for v, t, u_ in zip(values, t_tip, use, strict=True):
-            if math.isfinite(t):
-                ax.annotate(f"tips {t:.1f} s", (v, u_), fontsize=7, color="C3",
-                            textcoords="offset points", xytext=(2, 4))
+            ratio.append(end_pose_stability(params, plan))
+            _, st = judged(params, keep=False)
+            kf = st.key_figures()
+            end = float(st.last.time[-1])
+            _, longer = judged(params, horizon=Horizon(leg_s=end + 10.0), keep=False)
+            same = (st.tipped is None) == (longer.tipped is None) and (
+                st.tipped is not None or longer.rest.at_rest)
+            closest.append(kf["tip_distance_min_mm"])
+            rows.append((key, v, ratio[-1], kf["tip_distance_min_mm"],
+                         kf["energy_margin_min"], _outcome(st), same))
+        ax.plot(values, closest, "o-", label="closest approach of the c.g. to a tipping line")
+        ax.axhline(0.0, color="C3", ls="--", lw=0.8)
         ax.axvline(base[key], color="0.5", ls=":")
         ax.set_xlabel(key)
-        ax.set_ylabel("M_overturning / M_restoring at rest")
-        ax.set_ylim(0, 1.1)
+        ax.set_ylabel("closest approach [mm] (< 0: tipped)")
         ax.grid(alpha=0.3)
-    fig.suptitle("paper-fit, Tab. 2 plan, 30 deg: side stability against the reconstructed "
-                 "values (red: the dynamic run tips over)")
+    fig.suptitle("paper-fit, Tab. 2 plan, 30 deg, judged until it rests: closest approach "
+                 "to the tipping line against the reconstructed values")
     fig.savefig(img / "stability_sensitivity.png", dpi=100)
     plt.close(fig)
     out = [
-        "## 6. Side stability and tip-over (MODEL.md §10)",
+        "## 6. Side stability and tip-over (MODEL.md §10, §11)",
         "",
         "With exact rotations and one-sided contacts the machine can tip; the run stops when "
-        "its c.g. has passed one side's tipping line with the other side in the air.",
+        "its c.g. has passed one side's tipping line with the other side in the air. Every "
+        "run here is the one the commands judge: the plan, 2 s of settling and then on, "
+        "the crane still, until the machine rests (at most 30 s; docs/model.md, 'Judged "
+        "until it rests'). `paper` keeps point contacts under the wheel centres; "
+        "`paper-fit` is the machine as built: its 600 mm tyres touch the ground across "
+        "their width, so its tipping lines are 0.3 m further out.",
         "",
-        "| parameter set | tips over | far-side wheels in the air from | smallest stability "
-        "margin | static use in the end pose (M_over / M_restoring) |",
-        "|---|---|---|---|---|",
+        "| parameter set | outcome | far-side wheels in the air from | closest approach "
+        "| energy margin (min) | a side in the air | peak roll | moment ratio at rest in the "
+        "end pose |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, res in runs.items():
-        s = res.summary()
+        st = stats[name].key_figures()
         loads = [res.output(f"wheel{k}_load_N") for k in range(1, 7)]
         lifted = [res.time[np.argmax(w <= 0)] for w in loads if (w <= 0).any()]
         first = f"{min(lifted):.2f} s" if lifted else "never"
-        tip = res.tipped.describe() if res.tipped else "no"
-        out.append(f"| `{name}` | {tip} | {first} | {s['stability_margin_min']:.2f} | "
+        out.append(f"| `{name}` | {_outcome(stats[name])} | {first} | "
+                   f"{st['tip_distance_min_mm']:.0f} mm | {st['energy_margin_min']:.2f} | "
+                   f"{st['airborne_time_s']:.2f} s | {st['roll_peak_deg']:.1f} deg | "
                    f"{static[name]:.2f} |")
+    fit = runs["paper-fit"]
+    i_733 = int(np.argmin(np.abs(fit.time - 7.33)))
     out += [
         "",
         "At rest in the task's end pose (crane slewed 90 deg at full reach, log held) the "
-        "machine uses the share of its restoring moment in the last column; the dynamics "
-        "add the crane's braking at full reach, the log's swing and the body's roll on its "
-        "soft suspension and tyres, which moves the c.g. outwards. The finding is not tuned "
-        "away: the values below are reconstructions (parameters.md gives each source), and "
-        "the figure shows which of them decide it.",
+        "machine's moment ratio is the last column; the dynamics add the crane's braking at "
+        "full reach, the log's swing and the body's roll on its soft suspension and tyres, "
+        "which moves the c.g. outwards. On `paper-fit` at 7.33 s the machine turns towards "
+        f"its +z line with {fit.output('roll_kinetic_energy_J')[i_733] / 1e3:.2f} kJ against "
+        f"a barrier of {fit.output('tip_barrier_J')[i_733] / 1e3:.2f} kJ, the c.g. "
+        f"{fit.output('tip_distance_m')[i_733] * 1e3:.0f} mm inside the line. The finding is "
+        "not tuned away: the values below are reconstructions (parameters.md gives each "
+        "source), and the figure shows which of them decide it. Each row is judged until "
+        "the machine rests; the last column says whether a run 10 s longer (no waiting for "
+        "rest) reaches the same outcome.",
         "",
         "![stability sensitivity](img/stability_sensitivity.png)",
         "",
-        "| parameter | value | static use in the end pose | smallest stability margin "
-        "(run) | tips over at |",
-        "|---|---|---|---|---|",
+        "| parameter | value | moment ratio at rest in the end pose | closest approach "
+        "| energy margin (min) | outcome | same 10 s later |",
+        "|---|---|---|---|---|---|---|",
     ]
-    for key, v, u_, m, t in rows:
-        out.append(f"| {key} | {v:g} | {u_:.2f} | {m:.2f} | "
-                   f"{f'{t:.2f} s' if math.isfinite(t) else 'no'} |")
+    for key, v, r_, d, e, outcome, same in rows:
+        out.append(f"| {key} | {v:g} | {r_:.2f} | {d:.0f} mm | {e:.2f} | {outcome} | "
+                   f"{'yes' if same else 'NO'} |")
     out.append("")
     return out
 
@@ -522,9 +568,11 @@ def field_section(sweep, cycles: list[dict]) -> list[str]:
 
 
 def main() -> None:
-    runs = {name: simulate(name) for name in SETS}
+    judged_runs = {name: judged(load_parameters(name)) for name in SETS}
+    runs = {n: r for n, (r, _) in judged_runs.items()}
+    stats = {n: st for n, (_, st) in judged_runs.items()}
     fine = simulate("paper-fit", dt=5e-5)
-    summaries = {n: r.summary() for n, r in runs.items()}
+    summaries = {n: st.summary() for n, st in stats.items()}
     lift_off, roll_max, lean_max, swing = {}, {}, {}, {}
     for n, r in runs.items():
         times = [r.time[np.argmax(w <= 0)] for w in
@@ -543,7 +591,10 @@ def main() -> None:
         "# Validation: anchorsim beside the paper",
         "",
         f"Generated by `docs/generate_validation.py` with anchorsim {__version__}. Baseline: "
-        "Tab. 2 motion plan, 8.5 s, RK4 at 0.1 ms, 30 deg slope, S_r0 = 10 kN.",
+        "Tab. 2 motion plan (8.5 s), 2 s of settling and on until the machine rests (at "
+        "most 30 s), RK4 at 0.1 ms, 30 deg slope, S_r0 = 10 kN. `paper` is Tab. 1 with "
+        "point contacts; `paper-fit` is the machine as built (600 mm tyres touching across "
+        "their width), its friction fitted to Fig. 4 on that machine.",
         "",
         "## 1. Statics first (MODEL.md §9)",
         "",
@@ -640,8 +691,8 @@ def main() -> None:
         "| mode (dominant coordinate) | ours [Hz] | damping ratio | paper [Hz] |",
         "|---|---|---|---|",
     ]
-    model, _ = compiled_integrator()
     params = load_parameters("paper-fit")
+    model, _ = compiled_integrator(True, topology_of(params))
     _, _, modal = parked_modes(model, params, parked_inputs(load_plan("paper")))
     paper_f = {"winch": "~1800", "rope_sag": "~1800 (rope)", "tree": "5300 / 440",
                "head_x": "~5000", "head_swing": "-"}
@@ -665,7 +716,7 @@ def main() -> None:
     ]
     fig4_lines, fig4_tables = fig4_section(img)
     lines += fig4_lines
-    lines += stability_section(runs, img)
+    lines += stability_section(runs, stats, img)
     cycle_lines, cycle_rows = cycles_section(img)
     lines += cycle_lines
     lines += constant_pull_section(img, cycle_rows)

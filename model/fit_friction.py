@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from .harvester import build_model
+from .harvester import model_for
 from .parameters import ParameterSet, builtin
 from .reference import FIG4
 from .statics import knee_slope, static_need
@@ -25,13 +25,13 @@ START_POSE = np.array([0.0, math.radians(10), math.radians(60), 0.0] + [0.0] * 8
 
 
 def _static_need(params: ParameterSet, slope_percent: float, mu: float) -> float:
-    return static_need(build_model(), params.replace(wheel_friction=mu), START_POSE,
+    return static_need(model_for(params), params.replace(wheel_friction=mu), START_POSE,
                        slope_percent)
 
 
 def misfit(params: ParameterSet, mu: float) -> tuple[float, float, float]:
     """(objective, knee [%], static need at 100 % [kN]) for friction ``mu``."""
-    k = knee_slope(build_model(), params.replace(wheel_friction=mu), START_POSE)
+    k = knee_slope(model_for(params), params.replace(wheel_friction=mu), START_POSE)
     s100 = _static_need(params, 100.0, mu) / 1e3
     obj = ((k - FIG4["knee_percent"]) / FIG4["knee_percent"]) ** 2 + (
         (s100 - FIG4["mean_kN"][1]) / FIG4["mean_kN"][1]) ** 2
@@ -41,7 +41,7 @@ def misfit(params: ParameterSet, mu: float) -> tuple[float, float, float]:
 def fit(params: ParameterSet | None = None, lo: float = 0.40, hi: float = 0.65,
         tol: float = 1e-4) -> float:
     """Golden-section search for the friction minimising ``misfit``."""
-    params = params or builtin("paper")
+    params = params or fit_base()
     g = (math.sqrt(5) - 1) / 2
     a, b = lo, hi
     c, d = b - g * (b - a), a + g * (b - a)
@@ -58,8 +58,14 @@ def fit(params: ParameterSet | None = None, lo: float = 0.40, hi: float = 0.65,
     return 0.5 * (a + b)
 
 
+def fit_base() -> ParameterSet:
+    """What the fit varies the friction of: ``paper-fit``'s machine as built (its wide
+    tyres; MODEL.md §11), everything else the paper's."""
+    return builtin("paper-fit")
+
+
 def main() -> None:
-    params = builtin("paper")
+    params = fit_base()
     print("wheel friction -> knee [%] and static rope tension at 100 % slope [kN]")
     print(f"paper Fig. 4: knee {FIG4['knee_percent']:g} %, mean {FIG4['mean_kN'][1]:g} kN at 100 %")
     for mu in (0.40, 0.45, 0.50, 0.55, 0.60):

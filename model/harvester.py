@@ -45,9 +45,10 @@ from .coordinates import INDEX, NQ, NZ
 from .crane import LINK_MASS_FRACTIONS, crane_and_head_elements, crane_points  # noqa: F401
 from .elements import MassPoint, collect, rate
 from .lagrange import Dynamics, MechanicalSystem, assemble
-from .parameters import MODEL_KEYS
+from .parameters import MODEL_KEYS, ParameterSet
 from .running_gear import wheel_elements
 from .stability import stability_signals
+from .topology import PAPER, Topology, topology_of
 from .winch_rope_tree import (  # noqa: F401  (re-exported)
     BRAKE_SLIP_TIME_S,
     drum_line_speed,
@@ -103,11 +104,22 @@ class HarvesterModel:
     energy: ca.Function
     mass_points: ca.Function
     mass_point_names: tuple[str, ...]
+    topology: Topology = PAPER
+
+    def check(self, params: ParameterSet) -> None:
+        """Refuse parameters whose topology is not this model's (a model of point contacts
+        handed a set with wide tyres would quietly ignore their width)."""
+        want = topology_of(params)
+        if want != self.topology:
+            raise ValueError(f"'{params.name}' asks for a model with {want.describe()}, "
+                             f"this one has {self.topology.describe()}: build_model("
+                             "topology_of(params))")
 
 
 @cache
-def build_model() -> HarvesterModel:
-    """Declare every component, assemble the equations and the outputs (cached)."""
+def build_model(topology: Topology = PAPER) -> HarvesterModel:
+    """Declare every component, assemble the equations and the outputs (cached per
+    ``topology``: ``model.topology``; the paper's by default)."""
     q, qd = ca.SX.sym("q", NQ), ca.SX.sym("qd", NQ)
     # Prescribed coordinates of the dynamics: the nominal (rigid-crane) positions of the
     # head pivot and the manipulator c.g. in the body frame, with their rates. They follow
@@ -145,7 +157,7 @@ def build_model() -> HarvesterModel:
     f = Frame(q=q, qd=qd, theta=theta, thetad=thetad, z=z, par=par, cos_a=cos_a, sin_a=sin_a,
                g_dir=g_dir, c=q3("body_x"), R=R, W=W,
                omega_b=ca.mtimes(W, qd[I_A : I_A + 3]), h_cg=par("cg_height_m"))
-    gear, wheels = wheel_elements(f, m)
+    gear, wheels = wheel_elements(f, m, topology)
     rope_elements, rope = winch_rope_tree_elements(f)
     elements = [*body_elements(f, m), *gear, *crane_and_head_elements(f, m), *rope_elements]
     normal_loads, tangential, limits = wheels.normal_loads, wheels.tangential, wheels.limits
@@ -264,4 +276,9 @@ def build_model() -> HarvesterModel:
     return HarvesterModel(dynamics=dynamics, prescribed=prescribed, outputs=outputs,
                           output_names=tuple(signals), statics=statics, energy=energy,
                           mass_points=mass_points,
-                          mass_point_names=tuple(e.name for e in points))
+                          mass_point_names=tuple(e.name for e in points), topology=topology)
+
+
+def model_for(params: ParameterSet) -> HarvesterModel:
+    """The model a parameter set asks for (its ``topology_of``), cached."""
+    return build_model(topology_of(params))

@@ -170,8 +170,7 @@ def judge(figures: Mapping[str, Any], req: Requirements, error: str | None = Non
         failed.append("tip_over")
         reasons.append(str(figures.get("tip_over_description") or "the harvester tips over"))
     margin = figures.get("energy_margin_min")  # (an older sweep's rows have none)
-    if (margin is not None and not bool(figures.get("tipped_over", False))
-            and float(margin) < req.min_energy_margin):
+    if margin is not None and float(margin) < req.min_energy_margin:
         failed.append("stability")
         reasons.append(f"energy margin {float(margin):.2f} < {req.min_energy_margin:g}: the "
                        "machine turned towards a tipping line with more energy than the "

@@ -101,6 +101,7 @@ DEFINITIONS: tuple[ParameterDef, ...] = (
     _d("axle_3_x_m", "harvester", "m", 1.0, -INF, INF, False, "rear axle ahead of the c.g. x_t3"),
     _d("cg_height_m", "harvester", "m", 1.0, 0, INF, True, "height of the body c.g. above the ground"),
     _d("wheel_radius_m", "harvester", "m", 1.0, 0, INF, True, "loaded-free wheel radius"),
+    _d("tyre_width_m", "harvester", "m", 1.0, 0, INF, False, "tyre section width: its contact across the tyre, edges and centre (0: a point contact under the centre, the paper's; model.topology)"),
     _d("suspension_stiffness_N_m", "harvester", "N/m", 1.0, 0, INF, True, "vertical suspension stiffness per wheel c_s"),
     _d("suspension_damping_N_s_m", "harvester", "N s/m", 1.0, 0, INF, False, "vertical suspension damping per wheel beta_s"),
     _d("axle_guidance_stiffness_N_m", "harvester", "N/m", 1.0, 0, INF, True, "longitudinal/lateral stiffness of the axle guiding a wheel"),

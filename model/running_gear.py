@@ -18,6 +18,7 @@ from .elements import (
     one_sided_force,
     ramp,
 )
+from .topology import PAPER, Topology
 
 
 @dataclass(frozen=True, eq=False)
@@ -32,9 +33,11 @@ class Wheels:
     contacts: list
 
 
-def wheel_elements(f: Frame, m: Masses) -> tuple[list, Wheels]:
+def wheel_elements(f: Frame, m: Masses, topology: Topology = PAPER) -> tuple[list, Wheels]:
     """Suspension (body y) and axle guidance (body x, z) to the body; tyre + soil radial
-    contact (one-sided, through the wheel centre: a round wheel) to the ground; tangential
+    contact (one-sided, through the wheel centre: a round wheel; or, with
+    ``topology.wide_tyres``, at the tyre's two edges and centre on its lowest line, turning
+    with the body: ``radial_contacts``) to the ground; tangential
     tyre springs from the braked wheel's lowest material point to its ground patch, whose
     slip is an elastic-plastic friction state. A braked wheel turns with the body, so its
     tangential ground force acts at ground level and its moment about the wheel centre
@@ -80,10 +83,17 @@ def wheel_elements(f: Frame, m: Masses) -> tuple[list, Wheels]:
             MassPoint(f"wheel {k + 1}", m_wheel, pos),
             GeneralizedForce(f"axle mount {k + 1}", force, potential=mount.potential),
         ]
-        contact = OneSidedSpring(f"tyre and soil {k + 1}", -w[1], k_radial, b_radial,
-                                 width=ca.SX(1e-4))
-        elements.append(contact)
-        n_k = one_sided_force(contact, q, qd, theta, thetad)
+        outward = 1 if side == 0 else -1  # body z of the side's outer tyre edge
+        if topology.wide_tyres:
+            springs, edge = radial_contacts(f, k, pos, outward, k_radial, b_radial)
+            elements += springs
+            n_k = sum(one_sided_force(e, q, qd, theta, thetad) for e in springs)
+        else:
+            contact = OneSidedSpring(f"tyre and soil {k + 1}", -w[1], k_radial, b_radial,
+                                     width=ca.SX(1e-4))
+            elements.append(contact)
+            n_k = one_sided_force(contact, q, qd, theta, thetad)
+            edge = pos  # the contact under the wheel centre
         # The patch (x, z) of the braked wheel: its centre's displacement plus the turn of
         # its radius with the body. Friction bounds the whole tangential force, elastic and
         # viscous: a trial force with the patch stuck, any excess over mu N slips away.
@@ -107,7 +117,41 @@ def wheel_elements(f: Frame, m: Masses) -> tuple[list, Wheels]:
         limits.append(mu * n_k)
         zdot.append(slip_rate)
         patches.append(patch)
-        # Ground contact under the wheel centre (slope frame), for the tipping lines.
-        contacts.append(ca.vertcat(pos[0], -h_cg, pos[2]))
+        # The outermost contact on the ground (slope frame), for the tipping lines: under
+        # the wheel centre, or under the tyre's outer edge.
+        contacts.append(ca.vertcat(edge[0], -h_cg, edge[2]))
 
     return elements, Wheels(normal_loads, tangential, limits, zdot, patches, contacts)
+
+
+# A wide tyre's contact points across its width, as fractions of the half width (inner
+# edge, centre, outer edge), each with this share of the radial stiffness and damping.
+TYRE_POINTS = (-1.0, 0.0, 1.0)
+
+
+def radial_contacts(f: Frame, k: int, pos: ca.SX, outward: int, k_radial: ca.SX,
+                    b_radial: ca.SX) -> tuple[list, ca.SX]:
+    """The one-sided radial springs of wheel ``k``'s wide tyre and its outer edge's lowest
+    point (slope frame).
+
+    The tyre is a cylinder of radius r and width w about its axle, the body's z axis ``a``
+    (the braked wheel turns with the body): its lowest line runs along ``a`` through the
+    point r below the centre in the wheel's plane, towards the ground (round in pitch, so
+    pitching does not lift it; rolled, the axle tilts and one edge goes deeper). Each point
+    presses into the ground by its depth below the ground plane; at zero roll each has the
+    point contact's compression, so the parked machine shares its load as the point model
+    does; as the body rolls the load moves out to the outer edge."""
+    par, R, h_cg = f.par, f.R, f.h_cg
+    r_w, half = par("wheel_radius_m"), 0.5 * par("tyre_width_m")
+    axle = R[:, 2]
+    normal = ca.vertcat(0, 1, 0)
+    down = normal - ca.dot(normal, axle) * axle  # the ground normal in the wheel's plane
+    lowest = pos - r_w * down / ca.norm_2(down)
+    share = 1.0 / len(TYRE_POINTS)
+    springs, edge = [], None
+    for j, s in enumerate(TYRE_POINTS):
+        point = lowest + (outward * s * half) * axle
+        springs.append(OneSidedSpring(f"tyre and soil {k + 1}.{j + 1}", -(point[1] + h_cg),
+                                      share * k_radial, share * b_radial, width=ca.SX(1e-4)))
+        edge = point
+    return springs, edge

@@ -31,6 +31,7 @@ from .rest import RestProbe, RestState
 from .stability import AIRBORNE_SIDE_N
 from .statics import InitialState
 from .statistics import RunStatistics
+from .topology import PAPER, Topology, topology_of
 
 DEFAULT_DT = 1e-4  # [s] the paper's step
 
@@ -51,9 +52,11 @@ class UnstableStepError(ValueError):
 
 
 @cache
-def compiled_integrator(compile: bool = True) -> tuple[HarvesterModel, Integrator]:
-    """The model and its compiled RK4 block (built once per process)."""
-    model = build_model()
+def compiled_integrator(compile: bool = True, topology: Topology = PAPER
+                        ) -> tuple[HarvesterModel, Integrator]:
+    """The model of ``topology`` (``model.topology``; the paper's by default) and its
+    compiled RK4 block (built once per process and topology)."""
+    model = build_model(topology)
     return model, build_integrator(model.dynamics, model.outputs, model.prescribed,
                                    compile=compile)
 
@@ -360,7 +363,7 @@ def _prepare(params: ParameterSet | str | None, plan: MotionPlan | str | None, d
         dt = float(dt)  # a NumPy scalar (float32) is a number; CasADi takes a double
     check_within(plan, crane_limits(params.values), f"plan '{plan.name}' on '{params.name}'")
     n_steps = steps_of(plan, dt, duration)
-    model, integ = compiled_integrator(compile)
+    model, integ = compiled_integrator(compile, topology_of(params))
     u0 = parked_inputs(plan)
     init, k, modal = parked_modes(model, params, u0)
     check_step(modal, dt)

@@ -81,6 +81,7 @@ def initial_state(model: HarvesterModel, params: ParameterSet, u0: np.ndarray) -
     model's ground (a rope too slack to hang taut, wheels sinking deeper than their
     radius), ``EquilibriumError`` when the solve fails otherwise.
     """
+    model.check(params)
     try:
         return _initial_state(model, params, u0)
     except EquilibriumError:
@@ -121,6 +122,7 @@ def _initial_state(model: HarvesterModel, params: ParameterSet, u0: np.ndarray
     _, _, normal_s, _, _, patch_s = st(ca.vertcat(qs, ca.SX.zeros(NQ + NZ)), u0,
                                       ca.vertcat(pu, rest))
     wheels = _WheelSlips(patch_s, normal_s, params)
+    normal_f = ca.Function("normal", [qs, rest], [normal_s])
 
     # Step 1: no slip (patches where the tyres first touched), rope at S_r0; a wheel that
     # the equilibrium lifts off carries nothing.
@@ -164,7 +166,12 @@ def _initial_state(model: HarvesterModel, params: ParameterSet, u0: np.ndarray
     slipping = (use > 1.0) | airborne
     airborne = np.zeros(6, dtype=bool)
     q_prev, rest_prev = q1, rest1
+    held_up = np.zeros(6, dtype=bool)
     for _ in range(10):
+        if (slipping | airborne).all():
+            # Every wheel slides or is up: all slide (one in the air holds nothing, and
+            # takes its share at its limit if the sliding machine puts it down).
+            slipping, airborne = np.ones(6, dtype=bool), np.zeros(6, dtype=bool)
         slips = wheels.slips(slipping, airborne)
         if slipping.all():
             try:
@@ -176,17 +183,30 @@ def _initial_state(model: HarvesterModel, params: ParameterSet, u0: np.ndarray
         else:  # the winch takes in or pays out until the pin reads S_r0 again
             f2, t2s = st(ca.vertcat(qs, ca.SX.zeros(NQ), slips), u0, ca.vertcat(pu, rest))[:2]
             g2 = ca.Function("g2", [ca.vertcat(qs, rest)], [ca.vertcat(f2, t2s - s_r0)])
-            sol2 = _newton(g2, np.append(q_prev, rest_prev),
-                           "equilibrium with slipping wheels at their friction limit")
+            try:
+                sol2 = _newton(g2, np.append(q_prev, rest_prev),
+                               "equilibrium with slipping wheels at their friction limit")
+            except EquilibriumError as exc:
+                # Stuck where a wheel is about to lift (its load's kink): let it go up.
+                last = exc.last
+                n_last = np.asarray(normal_f(last[:NQ], last[NQ])).ravel()
+                nearly = (n_last < LIFTING_SHARE * max(n_last.mean(), 1.0)) & ~airborne
+                if not nearly.any():
+                    raise
+                held_up |= nearly  # from now on in the air (or all but: < 2 % of a share)
+                airborne = airborne | nearly
+                slipping = slipping & ~nearly
+                q_prev, rest_prev = last[:NQ], float(last[NQ])
+                continue
             q2, rest2 = sol2[:NQ], float(sol2[NQ])
         p_full = np.concatenate([pu, [rest2]])
         x2, t2, n2, tang2, lim2 = _evaluate(st, wheels.slips_of(slips, qs, rest), q2, u0,
                                             p_full)
         use2 = np.linalg.norm(tang2, axis=0) / np.maximum(lim2, 1e-12)
-        lifted = n2 <= 0
+        lifted = (n2 <= 0) | held_up
         newly = (use2 > 1.0 + 1e-9) & ~slipping & ~lifted
-        if not newly.any() and np.array_equal(lifted, airborne):
-            break
+        if slipping.all() or (not newly.any() and np.array_equal(lifted, airborne)):
+            break  # (every wheel sliding: a wheel in the air there holds nothing anyway)
         slipping |= newly
         airborne = lifted
         q_prev, rest_prev = q2, rest2
@@ -326,6 +346,9 @@ def _solve_sliding(st: ca.Function, wheels: _WheelSlips, slipping: np.ndarray,
     return q
 
 
+# A wheel carrying less than this share of the mean load where a solve with slipping
+# wheels stalls is taken for one about to lift (it goes up, the solve goes on).
+LIFTING_SHARE = 0.02
 # Steps in which the all-sliding solve lets the rope out from the held rest length to the
 # parked one (each a Newton solve from the last; one step fails where the wheels' force
 # directions turn much on the way).
@@ -406,8 +429,10 @@ def _newton(g: ca.Function, guess: np.ndarray, what: str) -> np.ndarray:
         if np.max(np.abs(t * dx)) < 1e-13 * max(1.0, np.max(np.abs(x))) and np.max(
                 np.abs(r)) < 1e-3:
             return x
-    raise EquilibriumError(f"{what}: Newton's method did not converge (residual "
+    exc = EquilibriumError(f"{what}: Newton's method did not converge (residual "
                            f"{np.max(np.abs(r)):.3g} N)")
+    exc.last = x  # where it stopped, for a caller that can tell why
+    raise exc
 
 
 def static_need(model: HarvesterModel, params: ParameterSet, u0: np.ndarray,

@@ -39,6 +39,7 @@ from anchorsim.model.statics import (
     initial_state,
     radial_stiffness,
 )
+from anchorsim.model.topology import PAPER, Topology, topology_of
 from anchorsim.trajectories import LINK_NAMES
 
 from .profiles import SMOOTHING_WIDTH, link_motion_expr
@@ -66,11 +67,12 @@ def _link_drive(width: float) -> Drive:
 
 
 @cache
-def opt_integrator(width: float = SMOOTHING_WIDTH) -> Integrator:
+def opt_integrator(width: float = SMOOTHING_WIDTH, topology: Topology = PAPER) -> Integrator:
     """The optimiser's compiled block (link motion inside) and its adjoint with one
     direction per measure (``Evaluator.MEASURES``): one backward sweep gives all three
-    gradients at about twice the cost of one. Built once, then loaded from the disk cache."""
-    model, _ = compiled_integrator()
+    gradients at about twice the cost of one. Built once per topology, then loaded from the
+    disk cache."""
+    model, _ = compiled_integrator(True, topology)
     return build_integrator(model.dynamics, model.outputs, model.prescribed,
                             drive=_link_drive(width), name="opt_block",
                             adjoint_directions=len(Evaluator.MEASURES))
@@ -160,11 +162,11 @@ class Evaluator:
 
     def __init__(self, params: ParameterSet, links: dict, duration: float | Horizon,
                  u0: np.ndarray, dt: float = NLP_DT, width: float = SMOOTHING_WIDTH) -> None:
-        self.model, plain = compiled_integrator()
+        self.model, plain = compiled_integrator(True, topology_of(params))
         self.horizon = duration if isinstance(duration, Horizon) else Horizon(duration)
         self.n = round(self.horizon.duration / dt)
         check_memory(self.n, plain, dt)  # before any work (the same states and outputs)
-        self.integ = opt_integrator(width)
+        self.integ = opt_integrator(width, topology_of(params))
         self.params, self.links, self.u0 = params, links, u0
         self.dt = dt
         # The same stability check as the simulator's (model.simulation.check_step).

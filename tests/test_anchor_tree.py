@@ -13,7 +13,11 @@ from anchorsim.model.modes import parked_modes
 from anchorsim.model.parameters import load_parameters
 from anchorsim.model.simulation import compiled_integrator, parked_inputs
 from anchorsim.model.statics import initial_state
+from anchorsim.model.topology import topology_of
 from anchorsim.trajectories import load_plan
+
+# The topology paper-fit builds (its wide tyres).
+FIT = topology_of(load_parameters("paper-fit"))
 
 U0 = parked_inputs(load_plan("idle"))
 
@@ -34,7 +38,7 @@ def test_lean_frequency_is_the_root_plate_pendulum():
     of mass rho f pi/4 D^2 H on a plate of stiffness C_reg m / theta_fail, the stem's
     bending h_tie / (3 E I) in series."""
     params = _tree_alone(load_parameters("paper-fit"))
-    model, _ = compiled_integrator()
+    model, _ = compiled_integrator(True, FIT)
     _, _, modal = parked_modes(model, params, U0)
     tree = [m for m in modal.modes if m.dominant[0][0] == "tree" and m.frequency_hz > 0]
     assert tree
@@ -51,7 +55,7 @@ def test_lean_frequency_is_the_root_plate_pendulum():
 
 def test_the_lean_mode_has_its_damping_ratio():
     params = _tree_alone(load_parameters("paper-fit")).replace(anchor_damping_ratio=0.10)
-    model, _ = compiled_integrator()
+    model, _ = compiled_integrator(True, FIT)
     _, _, modal = parked_modes(model, params, U0)
     tree = [m for m in modal.modes if m.dominant[0][0] == "tree" and m.frequency_hz > 0]
     assert tree[0].damping_ratio == pytest.approx(0.10, rel=0.02)
@@ -63,7 +67,7 @@ def test_derived_capacity_is_the_critical_moment_over_the_tie_height(h_tie):
     tie height halves the capacity."""
     params = load_parameters("paper-fit").replace(anchor_capacity_kN=0.0,
                                                   anchor_attachment_height_m=h_tie)
-    model, _ = compiled_integrator()
+    model, _ = compiled_integrator(True, FIT)
     init = initial_state(model, params, U0)
     y = outputs(model, init.x0, init.p)
     d, h = params["anchor_tree_diameter_m"], params["anchor_tree_height_m"]
@@ -75,7 +79,7 @@ def test_derived_capacity_is_the_critical_moment_over_the_tie_height(h_tie):
 def test_the_stem_is_vertical_and_the_pull_angle_follows_the_slope():
     """A rope nearly parallel to the ground meets a vertical stem at 90 deg + the slope's
     angle (plus the chord's own tilt): sin of it is about cos(slope)."""
-    model, _ = compiled_integrator()
+    model, _ = compiled_integrator(True, FIT)
     for slope in (0.0, 57.735, 100.0):
         params = load_parameters("paper-fit").replace(slope_percent=slope,
                                                       anchor_capacity_kN=0.0)
@@ -90,7 +94,7 @@ def test_tree_lean_balances_the_pull_moment():
     """Statics of the tree alone: the plate's moment k theta equals the pull's moment
     about the plate, S h_tie sin(pull, stem), less the leaning weight m g h_cg theta."""
     params = load_parameters("paper-fit").replace(slope_percent=80.0)
-    model, _ = compiled_integrator()
+    model, _ = compiled_integrator(True, FIT)
     init = initial_state(model, params, U0)
     y = outputs(model, init.x0, init.p)
     tree = properties(params.values)

@@ -22,7 +22,10 @@ def test_simulate_writes_timeseries_summary_and_plots(tmp_path, capsys):
     assert len(csv) == 1001 and csv["time_s"].iloc[1] == pytest.approx(1e-3)
     s = json.loads((out / "summary.json").read_text())
     assert s["rope_tension_kN"]["max"] == pytest.approx(df["rope_tension_kN"].max())
-    assert s["provenance"]["inputs"]["parameters"]["site"]["wheel_friction"] == 0.513
+    from anchorsim.model.parameter_sets.paper_fit import FITTED_WHEEL_FRICTION
+
+    assert s["provenance"]["inputs"]["parameters"]["site"]["wheel_friction"] == (
+        FITTED_WHEEL_FRICTION)
     assert s["provenance"]["inputs"]["plan"]["name"] == "paper"
     assert s["provenance"]["anchorsim_version"]
     assert len(s["tab3"]) == 14

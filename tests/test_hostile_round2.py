@@ -16,6 +16,10 @@ import pytest
 
 from anchorsim.cli import EXIT_INPUT, EXIT_OK, main
 from anchorsim.model.parameters import ParameterError, load_parameters
+from anchorsim.model.topology import topology_of
+
+# The topology paper-fit builds (its wide tyres).
+FIT = topology_of(load_parameters("paper-fit"))
 
 QUICK = ["--plan", "idle", "--duration", "0.1", "--dt", "5e-4", "--no-plots"]
 
@@ -197,7 +201,7 @@ def test_the_optimisers_memory_estimate_covers_what_it_takes(monkeypatch):
     ev.gradients(cand, run)
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
-    estimate = evaluator_bytes(ev.n, compiled_integrator()[1])
+    estimate = evaluator_bytes(ev.n, compiled_integrator(True, FIT)[1])
     # a run and its gradients; the optimiser also keeps the best of the other start
     assert peak < estimate < 3 * peak, (peak / 2**20, estimate / 2**20)
 

@@ -18,6 +18,7 @@ def test_each_requirement_fails_alone_and_the_safety_margins_rank_first():
     assert judge(GOOD, req).safe and judge(GOOD, req).limiting == "none"
     cases = {
         "tip_over": {"tipped_over": True},
+        "stability": {"energy_margin_min": -0.2},
         "rope": {"rope_safety_factor_min": 1.99},
         "anchor": {"anchor_safety_factor_min": 1.5},
         "winch": {"winch_holds": False, "winch_hold_limit_kN": 12.0,

@@ -15,15 +15,19 @@ from anchorsim.model.modes import modal_analysis
 from anchorsim.model.parameters import load_parameters
 from anchorsim.model.simulation import compiled_integrator, plan_inputs, simulate
 from anchorsim.model.statics import initial_state
+from anchorsim.model.topology import PAPER, topology_of
 from anchorsim.trajectories import load_plan
 from anchorsim.trajectories.planfile import plan_from_dict, plan_to_dict
+
+# The topology paper-fit builds (its wide tyres).
+FIT = topology_of(load_parameters("paper-fit"))
 
 IDLE = plan_inputs(load_plan("idle"))
 U0 = IDLE(np.array([0.0]))[0]
 
 
-def model_and_integrator():
-    return compiled_integrator()
+def model_and_integrator(topology=PAPER):
+    return compiled_integrator(True, topology)
 
 
 def total_mass(p):
@@ -39,8 +43,8 @@ def outputs(model, x, p):
     "name,slope", [("paper", 57.735), ("paper-fit", 40.0), ("paper-fit", 80.0)]
 )
 def test_static_equilibrium_matches_hand_force_balance(name, slope):
-    model, _ = model_and_integrator()
     params = load_parameters(name).replace(slope_percent=slope)
+    model, _ = model_and_integrator(topology_of(params))
     init = initial_state(model, params, U0)
     y = outputs(model, init.x0, init.p)
     a = math.atan(slope / 100)
@@ -103,7 +107,7 @@ def test_energy_is_conserved_without_damping_and_friction():
 
 
 def test_rk4_halving_the_step_cuts_the_error_by_sixteen():
-    model, integ = model_and_integrator()
+    model, integ = model_and_integrator(FIT)
     # Friction high enough that no contact slips: the slip onset is only C1 (a ramp), and
     # RK4's order holds for smooth right-hand sides (with paper-fit's friction the kick
     # below makes the rear wheels slip, and the ratios fall to ~8).
@@ -139,7 +143,7 @@ def test_idle_plan_stays_at_rest_and_does_not_creep_below_the_friction_limit():
 
 
 def test_a_push_below_the_limit_leaves_a_bounded_offset_not_a_creep():
-    model, integ = model_and_integrator()
+    model, integ = model_and_integrator(FIT)
     params = load_parameters("paper-fit").replace(slope_percent=35.0, pretension_kN=10.0)
     init = initial_state(model, params, U0)
     x0 = init.x0.copy()
@@ -154,7 +158,7 @@ def test_a_push_below_the_limit_leaves_a_bounded_offset_not_a_creep():
 
 
 def test_above_the_friction_limit_the_harvester_slides_until_the_rope_holds_it():
-    model, integ = model_and_integrator()
+    model, integ = model_and_integrator(FIT)
     params = load_parameters("paper-fit").replace(slope_percent=50.0)
     init = initial_state(model, params, U0)
     assert not init.friction_saturated
@@ -177,7 +181,7 @@ def test_above_the_friction_limit_the_harvester_slides_until_the_rope_holds_it()
 def test_slack_rope_carries_nothing():
     # On a gentle slope, friction holds the machine; the winch pays out 5 cm of rope: the
     # rope goes slack and carries nothing until its sag takes up the slack again.
-    model, integ = model_and_integrator()
+    model, integ = model_and_integrator(FIT)
     params = load_parameters("paper-fit").replace(slope_percent=20.0, pretension_kN=2.0)
     init = initial_state(model, params, U0)
     k = model.dynamics.constants(np.concatenate([params.vector(), [init.rope_rest_length + 0.05]]))
@@ -221,7 +225,7 @@ def test_single_preloaded_element_frequency_is_analytic():
 
 
 def test_winch_mode_frequency_matches_its_frame_and_rope_springs():
-    model, _ = model_and_integrator()
+    model, _ = model_and_integrator(FIT)
     params = load_parameters("paper-fit")
     init = initial_state(model, params, U0)
     k = model.dynamics.constants(init.p)
@@ -251,11 +255,10 @@ def test_halving_the_step_does_not_change_the_baseline():
 
 
 def test_paper_fit_friction_is_the_fit_to_fig4():
-    from anchorsim.model.fit_friction import misfit
+    from anchorsim.model.fit_friction import fit_base, misfit
     from anchorsim.model.parameter_sets.paper_fit import FITTED_WHEEL_FRICTION
-    from anchorsim.model.parameters import builtin
 
-    paper = builtin("paper")
+    paper = fit_base()
     best = misfit(paper, FITTED_WHEEL_FRICTION)[0]
     assert best < misfit(paper, FITTED_WHEEL_FRICTION - 0.01)[0]
     assert best < misfit(paper, FITTED_WHEEL_FRICTION + 0.01)[0]
@@ -273,7 +276,7 @@ def test_virtual_machine_fallback_gives_the_compiled_numbers():
 def test_a_diverging_run_stops_and_names_the_time():
     from anchorsim.model.integrate import DivergenceError
 
-    model, integ = model_and_integrator()
+    model, integ = model_and_integrator(FIT)
     params = load_parameters("paper-fit")
     init = initial_state(model, params, U0)
     x0 = init.x0.copy()
@@ -303,17 +306,22 @@ def test_the_parameter_vector_holds_exactly_what_the_equations_read():
     from anchorsim.model.harvester import INTERNAL_KEYS, build_model
     from anchorsim.model.parameters import CRANE_LINK_UNITS, DEFINITIONS, MODEL_KEYS
 
-    model = build_model()
     names = (*MODEL_KEYS, *INTERNAL_KEYS)
-    read = np.zeros(len(names), dtype=bool)
-    for fn in (model.outputs, model.statics, model.mass_points, model.energy):
-        f = fn.expand() if fn.is_a("MXFunction") else fn
-        args = [ca.SX.sym(f.name_in(j), f.sparsity_in(j)) for j in range(f.n_in())]
-        p = args[f.index_in("p")]
-        deps = ca.vertcat(*[ca.vec(o) for o in f.call(args)])
-        read |= np.array(ca.DM(ca.jacobian(deps, p).sparsity(), 1).full().any(axis=0),
-                         dtype=bool)
-    assert [n for n, r in zip(names, read, strict=True) if not r] == []
+
+    def unread(model):
+        read = np.zeros(len(names), dtype=bool)
+        for fn in (model.outputs, model.statics, model.mass_points, model.energy):
+            f = fn.expand() if fn.is_a("MXFunction") else fn
+            args = [ca.SX.sym(f.name_in(j), f.sparsity_in(j)) for j in range(f.n_in())]
+            p = args[f.index_in("p")]
+            deps = ca.vertcat(*[ca.vec(o) for o in f.call(args)])
+            read |= np.array(ca.DM(ca.jacobian(deps, p).sparsity(), 1).full().any(axis=0),
+                             dtype=bool)
+        return [n for n, r in zip(names, read, strict=True) if not r]
+
+    # Point contacts do not read the tyre's width; wide tyres read every entry.
+    assert unread(build_model(PAPER)) == ["tyre_width_m"]
+    assert unread(build_model(FIT)) == []
     crane_limits = {f"{link}_{what}" for link, u in CRANE_LINK_UNITS.items()
                     for what in (f"min_{u}", f"max_{u}", f"max_speed_{u}_s",
                                  f"max_acceleration_{u}_s2")}

@@ -13,8 +13,12 @@ from anchorsim.model.modes import parked_modes
 from anchorsim.model.parameters import load_parameters
 from anchorsim.model.simulation import compiled_integrator, parked_inputs, simulate
 from anchorsim.model.statics import initial_state
+from anchorsim.model.topology import topology_of
 from anchorsim.trajectories import load_plan
 from anchorsim.trajectories.planfile import plan_from_dict, plan_to_dict
+
+# The topology paper-fit builds (its wide tyres).
+FIT = topology_of(load_parameters("paper-fit"))
 
 MACHINE = ("body", "wheel", "manipulator", "head", "winch")  # mass points of the machine
 
@@ -32,6 +36,28 @@ def plan_with(moves: dict, duration: float | None = None, base: str = "idle"):
 SLEWED = {"column": {"start_deg": 90.0, "end_deg": 90.0}, "boom": {"start_deg": 40.0,
           "end_deg": 40.0}, "handle": {"start_deg": 0.0, "end_deg": 0.0},
           "telescope": {"start_m": 1.0, "end_m": 1.0}}
+
+
+def wide_tyre_contacts(params, R, centre, k):
+    """A wide tyre's contact points and their normal forces at rest, by hand: a cylinder
+    of radius r and width w about the body's z axis; its lowest line through the point r
+    below the centre in the wheel's plane; at its edges and centre a one-sided spring of a
+    third of the tyre and soil's series stiffness on the point's depth (the model's C1
+    ramp over its first 0.1 mm)."""
+    r, w, h_cg = params["wheel_radius_m"], params["tyre_width_m"], params["cg_height_m"]
+    k_ty, k_gr = params["tyre_stiffness_y_N_m"], params["soil_stiffness_N_m"]
+    k_third = k_ty * k_gr / (k_ty + k_gr) / 3
+    axle, up = R[:, 2], np.array([0.0, 1.0, 0.0])
+    down = up - up @ axle * axle
+    lowest = centre - r * down / np.linalg.norm(down)
+    outward = 1.0 if k % 2 == 0 else -1.0
+    out = []
+    for s in (-1.0, 0.0, 1.0):
+        point = lowest + outward * s * w / 2 * axle
+        depth = max(-(point[1] + h_cg), 0.0)
+        c = min(depth, 1e-4)
+        out.append((point, k_third * (2 * c**2 / 1e-4 - c**3 / 1e-8 + depth - c)))
+    return out
 
 
 def loads_on_the_machine(model, params, x, u, p):
@@ -55,8 +81,15 @@ def loads_on_the_machine(model, params, x, u, p):
     lowest = R @ np.array([0.0, -params["wheel_radius_m"], 0.0])
     for k in range(6):
         centre = pos[:, names.index(f"wheel {k + 1}")]
-        points.append(centre)  # a round wheel: the normal force passes through its centre
-        forces.append(np.array([0.0, normal[k, 0], 0.0]))
+        if params["tyre_width_m"] > 0:  # the normal forces at the tyre's contact points
+            for point, n in wide_tyre_contacts(params, R, centre, k):
+                points.append(point)
+                forces.append(np.array([0.0, n, 0.0]))
+            total = sum(n for _, n in wide_tyre_contacts(params, R, centre, k))
+            assert total == pytest.approx(normal[k, 0], rel=1e-9, abs=1e-6)
+        else:
+            points.append(centre)  # a round wheel: the normal force through its centre
+            forces.append(np.array([0.0, normal[k, 0], 0.0]))
         points.append(centre + lowest)
         forces.append(-np.array([tangential[0, k], 0.0, tangential[1, k]]))
     # The rope's ends and sag from its three Gauss points r_j = (1-s_j) a + s_j b + 6 s_j
@@ -80,7 +113,7 @@ def loads_on_the_machine(model, params, x, u, p):
                                         (57.735, "slewed"), (0.0, "slewed")])
 def test_parked_machine_net_force_and_moment_vanish_with_ground_forces_at_the_patches(
         slope, pose):
-    model, _ = compiled_integrator()
+    model, _ = compiled_integrator(True, FIT)
     params = load_parameters("paper-fit").replace(slope_percent=slope)
     plan = load_plan("idle") if pose == "start" else plan_with(SLEWED)
     u0 = parked_inputs(plan)
@@ -95,7 +128,8 @@ def test_parked_machine_net_force_and_moment_vanish_with_ground_forces_at_the_pa
 
 
 def test_results_do_not_depend_on_the_wheel_radius_at_a_fixed_cg_height():
-    params = load_parameters("paper-fit")
+    # Point contacts (a wide tyre's roll on its edge depends on its radius, as it should).
+    params = load_parameters("paper-fit").replace(tyre_width_m=0.0)
     peaks = [simulate(params.replace(wheel_radius_m=r), "paper", dt=2e-4).rope_tension.max()
              for r in (0.7, 0.45)]
     assert peaks[1] == pytest.approx(peaks[0], rel=5e-3)
@@ -117,7 +151,7 @@ def test_idle_machine_stays_at_rest_in_a_pose_that_lifts_wheels(slope):
 
 
 def test_rope_sag_mode_matches_taut_string_theory():
-    model, _ = compiled_integrator()
+    model, _ = compiled_integrator(True, FIT)
     params = load_parameters("paper-fit").replace(slope_percent=80.0)
     init, _, modal = parked_modes(model, params, parked_inputs(load_plan("idle")))
     sag = [m for m in modal.modes if m.dominant[0][0] == "rope_sag" and m.frequency_hz > 0]
@@ -156,7 +190,7 @@ def _overturning_ratio(model, params, u):
 
 @pytest.mark.parametrize("ratio,tips", [(1.2, True), (0.8, False)])
 def test_a_machine_past_its_static_tipping_limit_tips_over_and_one_within_does_not(ratio, tips):
-    model, _ = compiled_integrator()
+    model, _ = compiled_integrator(True, FIT)
     # Level ground, the crane slewed slowly to the side with the telescope out.
     moves = {"column": {"start_deg": 0.0, "end_deg": 90.0, "max_speed_deg_s": 10.0,
                         "max_acceleration_deg_s2": 2.0, "max_braking_deg_s2": 2.0},
@@ -198,7 +232,7 @@ def test_newtons_law_total_momentum_change_equals_the_external_impulse():
     """Machine (body, wheels, crane, head, winch): d/dt sum m v = gravity + ground forces +
     the rope's pull on the drum, over the baseline run, from the exact kinematics of every
     declared mass."""
-    model, _ = compiled_integrator()
+    model, _ = compiled_integrator(True, FIT)
     params = load_parameters("paper-fit")
     res = simulate(params, "paper", dt=1e-4, duration=7.0)
     u = np.hstack([s for s in (res.plan.sample(res.time).q, res.plan.sample(res.time).qd,
@@ -233,7 +267,7 @@ def test_slewing_crane_carries_the_inertia_of_its_links_not_of_a_point():
     what a point mass at the crane's c.g. would carry."""
     from anchorsim.model.harvester import LINK_MASS_FRACTIONS
 
-    model, _ = compiled_integrator()
+    model, _ = compiled_integrator(True, FIT)
     p = load_parameters("paper-fit").replace(head_mass_kg=1e-6, log_density_kg_m3=1e-6)
     pv = np.append(p.vector(), p["rope_length_m"])
     w = 0.3
@@ -316,7 +350,7 @@ def test_the_last_links_angular_velocity_turns_its_direction():
     d/dt (handle direction) = w x (handle direction), slew and luffing together."""
     from anchorsim.model.harvester import NPOINTS, build_model
 
-    model = build_model()
+    model = build_model(FIT)
     p = load_parameters("paper-fit")
     pv = np.append(p.vector(), p["rope_length_m"])
     npar = model.prescribed.sparsity_in(1).numel()

@@ -5,7 +5,7 @@ the rest figures are what the states say."""
 import numpy as np
 import pytest
 
-from anchorsim.model.harvester import build_model
+from anchorsim.model.harvester import model_for
 from anchorsim.model.horizon import Horizon
 from anchorsim.model.judge import STILL_MOVING, Requirements, judge
 from anchorsim.model.parameters import ParameterError, load_parameters
@@ -58,8 +58,8 @@ def test_a_run_that_ends_moving_is_never_safe_and_says_so():
 
 
 def test_the_rest_figures_are_the_kinetic_energy_and_rates_of_the_last_window():
-    model = build_model()
     params = load_parameters("paper-fit").replace(suspension_stiffness_N_m=8e6)
+    model = model_for(params)
     plan = load_plan("paper")
     res = simulate(params, plan, duration=plan.total_duration + 3.0, dt=2e-4)
     rest = res.rest

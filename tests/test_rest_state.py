@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from anchorsim.model.coordinates import NQ
-from anchorsim.model.harvester import build_model
+from anchorsim.model.harvester import model_for
 from anchorsim.model.parameters import load_parameters
 from anchorsim.model.simulation import simulate
 from anchorsim.model.statics import NoRestStateError, initial_state
 from anchorsim.trajectories import load_plan
 
-MODEL = build_model()
+MODEL = model_for(load_parameters("paper-fit"))  # the machine as built: wide tyres
 USE = [MODEL.output_names.index(f"wheel{k}_friction_use") for k in range(1, 7)]
 
 
@@ -35,21 +35,24 @@ def held_plan(u):
     return replace(idle, links=links, name="held")
 
 
-@pytest.mark.parametrize("slope", [0, 30, 60, 100])
-def test_every_contact_is_inside_its_friction_circle_and_the_pin_reads_the_pretension(slope):
+@pytest.mark.parametrize("set_name, slope", [(n, s) for n in ("paper-fit", "paper")
+                                             for s in (0, 30, 60, 100)])
+def test_every_contact_is_inside_its_friction_circle_and_the_pin_reads_the_pretension(
+        set_name, slope):
+    model = model_for(load_parameters(set_name))  # wide tyres, and point contacts
     for name, u in POSES.items():
         for mu in (0.3, 0.55, 0.8):
-            params = load_parameters("paper-fit").replace(slope_percent=slope,
-                                                          wheel_friction=mu)
+            params = load_parameters(set_name).replace(slope_percent=slope,
+                                                       wheel_friction=mu)
             try:
-                init = initial_state(MODEL, params, u)
+                init = initial_state(model, params, u)
             except NoRestStateError as exc:
                 # The one case without a rest state near the pose: sliding wheels at
                 # mu = 0.3 cannot hold the slewed crane's turning moment at 100 %.
                 assert (slope, mu) == (100, 0.3) and "slewed" in name, (name, mu, exc)
                 assert "97.1 kN" in str(exc) and "wheel_friction = 0.3" in str(exc)
                 continue
-            y = np.asarray(MODEL.outputs(init.x0, u, init.p)).ravel()
+            y = np.asarray(model.outputs(init.x0, u, init.p)).ravel()
             assert y[USE].max() <= 1 + 1e-9, (name, mu, y[USE])
             if not init.friction_saturated:  # the pin reads S_r0
                 assert init.rope_tension == pytest.approx(params.si("pretension_kN"),

@@ -5,6 +5,9 @@ import numpy as np
 import pytest
 
 from anchorsim.model.parameters import ParameterError
+
+# The topology paper-fit builds (its wide tyres).
+from anchorsim.model.parameters import load_parameters as _load
 from anchorsim.model.simulation import (
     compiled_integrator,
     simulate,
@@ -12,6 +15,9 @@ from anchorsim.model.simulation import (
     step_bytes,
 )
 from anchorsim.model.statistics import Extrema, RunStatistics, oscillation_ranges
+from anchorsim.model.topology import topology_of
+
+FIT = topology_of(_load("paper-fit"))
 
 
 def _reference_ranges(signal):
@@ -39,7 +45,7 @@ def test_extrema_fed_in_pieces_equal_the_whole_signal(seed):
 
 def test_a_run_in_segments_is_the_whole_run():
     whole = simulate("paper-fit", "paper", duration=2.0)
-    _, integ = compiled_integrator()
+    _, integ = compiled_integrator(True, FIT)
     segs = list(simulate_segments("paper-fit", "paper", duration=2.0,
                                   segment_steps=3 * integ.steps))
     assert len(segs) > 3
@@ -117,13 +123,13 @@ def test_a_duration_off_the_block_grid_is_simulated_to_its_end():
 
 def test_a_tip_over_on_the_last_step_of_a_run_or_segment_is_reported():
     """Found by review: a run stopping exactly on the tipping step reported no tip."""
-    full = simulate("paper-fit", "paper")
+    full = simulate("paper-fit", "paper", duration=10.5)  # it tips after the moves
     assert full.tipped is not None
     t_tip = full.tipped.time_s
     exact = simulate("paper-fit", "paper", duration=t_tip)
     assert exact.tipped is not None and exact.tipped.time_s == pytest.approx(t_tip)
     n_tip = round(t_tip / exact.dt)
-    segs = list(simulate_segments("paper-fit", "paper", segment_steps=n_tip))
+    segs = list(simulate_segments("paper-fit", "paper", duration=10.5, segment_steps=n_tip))
     assert segs[-1].tipped is not None and segs[-1].time[-1] == pytest.approx(t_tip)
 
 
@@ -147,5 +153,5 @@ def test_the_memory_estimate_covers_the_peak_of_a_run():
     res.frame()
     peak = tracemalloc.get_traced_memory()[1] - base
     tracemalloc.stop()
-    model, integ = compiled_integrator()
+    model, integ = compiled_integrator(True, FIT)
     assert step_bytes(model, integ) * (res.time.size - 1) > peak

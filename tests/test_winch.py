@@ -10,6 +10,7 @@ from anchorsim.model.integrate import integrate
 from anchorsim.model.parameters import ParameterError, load_parameters, parameters_from_mapping
 from anchorsim.model.simulation import compiled_integrator, plan_inputs, simulate
 from anchorsim.model.statics import initial_state
+from anchorsim.model.topology import topology_of
 from anchorsim.trajectories import load_plan
 
 IDLE = plan_inputs(load_plan("idle"))
@@ -24,7 +25,7 @@ def constant_pull(params, **changes):
 def run_from(start, run, seconds, dt=1e-3):
     """The machine parked at ``start``'s equilibrium (its pre-tension, drum locked), then
     left still with ``run``'s winch: time, states, outputs (first row the start)."""
-    model, integ = compiled_integrator()
+    model, integ = compiled_integrator(True, topology_of(start))
     init = initial_state(model, start, U0)
     p = np.concatenate([run.vector(), [init.rope_rest_length]])
     X, Y = integrate(integ, init.x0, IDLE, model.dynamics.constants(p), dt, round(seconds / dt))
@@ -83,7 +84,7 @@ def test_a_still_machine_settles_at_the_edge_of_the_deadband(start_kN, set_kN):
 
 def _secant_stiffness(params, s1_kN, s2_kN):
     """-dS/dL of the rope's rest length [N/m] between two parked equilibria."""
-    model, _ = compiled_integrator()
+    model, _ = compiled_integrator(True, topology_of(params))
     a, b = (initial_state(model, params.replace(pretension_kN=s), U0) for s in (s1_kN, s2_kN))
     return (a.rope_tension - b.rope_tension) / (b.rope_rest_length - a.rope_rest_length)
 
@@ -152,7 +153,7 @@ def test_the_drum_takes_the_work_the_machine_loses():
     base = _conservative(FIT.replace(slope_percent=40.0))
     run = constant_pull(base, pretension_kN=14.0, winch_deadband_kN=0.5,
                         winch_time_constant_s=0.3)
-    model, _ = compiled_integrator()
+    model, _ = compiled_integrator(True, topology_of(base))
     t, X, y, _, p = run_from(base.replace(pretension_kN=22.0), run, 3.0, dt=2e-4)
     T, V = (np.asarray(v).ravel() for v in model.energy.map(X.shape[0])(X.T, U0, p))
     dE = T + V - (T[0] + V[0])

@@ -25,6 +25,7 @@ VALUES: dict[str, tuple[float | str, str]] = {
     "axle_3_x_m": (-0.9, f"{PAPER}: x_t3"),
     "cg_height_m": (1.3, "estimate: body c.g. of a 20 t wheeled harvester above ground"),
     "wheel_radius_m": (0.7, "estimate: 26.5 in rim with a 600/55 tyre"),
+    "tyre_width_m": (0.0, "paper: a point contact per wheel (its model); the 600/55-26.5 tyre is 0.6 m wide (paper-fit)"),
     "suspension_stiffness_N_m": (2.0e6, "estimate: bogie/axle mount; the stiffest compliant link in series with tyre and soil"),
     "suspension_damping_N_s_m": (1.0e4, "estimate: ~10 % damping of body bounce"),
     "axle_guidance_stiffness_N_m": (5.0e8, "reconstructed: the axles are rigid rods (paper); a stiff spring, 1.3 krad/s with a wheel, within RK4's bound at 0.1 ms"),

@@ -8,13 +8,17 @@ by least squares on the static rope tension of this model against those two poin
 
 from . import paper
 
-FITTED_WHEEL_FRICTION = 0.513  # printed by `python -m anchorsim.model.fit_friction`
+FITTED_WHEEL_FRICTION = 0.511  # printed by `python -m anchorsim.model.fit_friction`
 
 
 def values() -> tuple[dict[str, float], dict[str, str]]:
     """(values, sources) of this set."""
     vals, sources = paper.values()
     vals["wheel_friction"] = FITTED_WHEEL_FRICTION
+    # The machine as built (MODEL.md §11): its tyres touch the ground across their width.
+    vals["tyre_width_m"] = 0.6
+    sources["tyre_width_m"] = ("600/55-26.5 forestry tyre (the set's tyre, paper.py): 600 mm "
+                               "section width by its ETRTO size designation")
     sources["wheel_friction"] = (
         "fitted to paper Fig. 4 (knee ~55 %, mean 65 kN at 100 %) by model/fit_friction.py"
     )
