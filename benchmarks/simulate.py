@@ -117,6 +117,20 @@ def main() -> None:
           f"{py_s / run_s:.1f}x slower than ours")
     print(f"(c) solve_ivp RK45 at equal accuracy: {ivp_s:.1f} s ({ivp_note}) -> "
           f"{ivp_s / run_s:.0f}x slower than ours (target >= 100x)")
+    # (f) the machine as built: paper-fit's wide tyres (three radial contacts per tyre)
+    # against the point contacts above, the same 85,000 steps of the same plan.
+    from anchorsim.model.topology import topology_of
+
+    fit_params = load_parameters("paper-fit")
+    wide_model, wide_integ = simulation.compiled_integrator(True, topology_of(fit_params))
+    wide_init = initial_state(wide_model, fit_params, u0)
+    wide_k = wide_model.dynamics.constants(wide_init.p)
+    wide_s = timed(lambda: integrate(wide_integ, wide_init.x0, inputs, wide_k, DT, N,
+                                     stop=None), repeat=5)
+    print(f"(f) wide tyres (paper-fit, {wide_model.dynamics.rhs.n_instructions():,} "
+          f"instructions per right-hand side against {model.dynamics.rhs.n_instructions():,}): "
+          f"{wide_s:.3f} s for the same {N} steps -> {wide_s / run_s:.2f}x the point "
+          f"contacts' (the run is stopped by nothing: it would tip at 9.2 s, after them)")
     # (d) many cycles: the idle plan there and back, 10 cycles of 2 x 8.5 s, in segments
     # with the per-cycle figures, against 170 s of one parked run in memory.
     from anchorsim.model.statistics import RunStatistics

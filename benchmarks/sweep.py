@@ -15,6 +15,7 @@ import numpy as np
 from anchorsim.model.parameters import load_parameters
 from anchorsim.model.simulation import compiled_integrator, plan_inputs
 from anchorsim.model.statics import initial_state
+from anchorsim.model.topology import topology_of
 from anchorsim.sweeps import parse_axis, run_point, run_sweep
 from anchorsim.trajectories import load_plan
 
@@ -23,7 +24,7 @@ DT = 1e-4
 
 def casadi_thread_map(params, plan, slopes, threads: int = 2) -> tuple[float, np.ndarray]:
     """All points in lock-step through ``block.map(n, 'thread', threads)``."""
-    model, integ = compiled_integrator()
+    model, integ = compiled_integrator(True, topology_of(params))
     inputs = plan_inputs(plan)
     u0 = inputs(np.array([0.0]))[0]
     t0 = time.perf_counter()
@@ -51,7 +52,7 @@ def casadi_thread_map(params, plan, slopes, threads: int = 2) -> tuple[float, np
 def main() -> None:
     params, plan = load_parameters("paper-fit"), load_plan("paper")
     axis = parse_axis("slope_percent", "50:100:5")
-    compiled_integrator()  # compile outside the timings
+    compiled_integrator(True, topology_of(params))  # compile outside the timings
     run_point(params, plan, {"slope_percent": 50.0}, DT, None)  # warm caches
 
     t0 = time.perf_counter()

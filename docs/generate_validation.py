@@ -63,6 +63,7 @@ def fig4_section(img: Path) -> tuple[list[str], dict]:
     moment = run_sweep([parse_axis("slope_percent", "27:100:73")], load_parameters("paper-fit"),
                        plan, out_dir=None, workers=1, plots=False).table
     m27, m100 = moment["boom_lifting_moment_max_kNm"]
+    tips = {n: int(t["tipped_over"].astype(bool).sum()) for n, t in tables.items()}
     # The same instants of the plan: the moment follows the nominal crane motion, so the
     # two runs differ only by the slope's tilt of gravity in the machine's frame.
     runs_m = [simulate(load_parameters("paper-fit").replace(slope_percent=sl), plan)
@@ -138,9 +139,11 @@ def fig4_section(img: Path) -> tuple[list[str], dict]:
         "the rope takes the surplus. Above the knee the machine is at its friction limit "
         "from the start and the same mechanism adds to the static need, so our maxima and "
         "ranges are higher than the paper's and our mean exceeds the static need, which the "
-        "paper's mean follows. Every run of this sweep ends in a tip-over towards the "
-        "stacking side shortly after the slew (section 6); the figures cover each run up "
-        "to it. The paper's model must hold the machine more firmly (section 2).",
+        f"paper's mean follows. Judged until the machine rests, {tips['paper-fit']} of "
+        f"the {len(tables['paper-fit'])} `paper-fit` runs and {tips['paper']} of the "
+        f"{len(tables['paper'])} `paper` runs end in a tip-over towards the stacking side "
+        "after the slew (section 6); the figures cover each run up to it. The paper's "
+        "model must hold the machine more firmly (section 2).",
         "",
         f"**Boom lifting moment** (head + log about the boom pivot, the maximum over the "
         f"operation): {m27:.1f} kN m at 27 % and {m100:.1f} kN m at 100 % slope, "
@@ -348,14 +351,14 @@ def cycles_section(img: Path) -> tuple[list[str], list[dict]]:
         f"{fine_slide:.3f} mm.",
         "",
         "| cycle | peak tension [kN] | mean [kN] | anchor margin | slide in the cycle [mm] | "
-        "cumulative [mm] | lightest wheel [kN] | stability margin |",
+        "cumulative [mm] | lightest wheel [kN] | closest approach to a tipping line [mm] |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         out.append(f"| {r['cycle']} | {r['rope_tension_max_kN']:.1f} | "
                    f"{r['rope_tension_mean_kN']:.1f} | {r['anchor_safety_factor_min']:.2f} | "
                    f"{r['slide_mm']:.1f} | {r['cumulative_slide_mm']:.1f} | "
-                   f"{r['min_wheel_load_kN']:.2f} | {r['stability_margin_min']:.3f} |")
+                   f"{r['min_wheel_load_kN']:.2f} | {r['tip_distance_min_mm']:.0f} |")
     out += [
         "",
         "![cycles](img/cycles.png)",

@@ -82,11 +82,13 @@ def loads_on_the_machine(model, params, x, u, p):
     for k in range(6):
         centre = pos[:, names.index(f"wheel {k + 1}")]
         if params["tyre_width_m"] > 0:  # the normal forces at the tyre's contact points
-            for point, n in wide_tyre_contacts(params, R, centre, k):
+            contacts = wide_tyre_contacts(params, R, centre, k)
+            total = sum(n for _, n in contacts)  # elastic: at rest exactly the model's
+            if not np.any(x[NQ : 2 * NQ]):  # (moving, the model's adds the damping)
+                assert total == pytest.approx(normal[k, 0], rel=1e-9, abs=1e-6)
+            for point, n in contacts:
                 points.append(point)
-                forces.append(np.array([0.0, n, 0.0]))
-            total = sum(n for _, n in wide_tyre_contacts(params, R, centre, k))
-            assert total == pytest.approx(normal[k, 0], rel=1e-9, abs=1e-6)
+                forces.append(np.array([0.0, n * normal[k, 0] / max(total, 1e-12), 0.0]))
         else:
             points.append(centre)  # a round wheel: the normal force through its centre
             forces.append(np.array([0.0, normal[k, 0], 0.0]))

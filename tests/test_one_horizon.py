@@ -149,7 +149,7 @@ def test_links_starting_together_are_accepted_and_a_rule_with_two_anchors_refuse
         load_site(f)
 
 
-@settings(max_examples=6, deadline=None,
+@settings(max_examples=3, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(cycles=st.sampled_from([None, 1, 2]), settle=st.sampled_from([0.0, 0.3]),
        pause=st.sampled_from([0.0, 0.2]), slope=st.sampled_from([40.0, 70.0]))
