@@ -169,7 +169,7 @@ def main() -> None:
     print(f"(e) constant-pull winch (paper-fit, half-speed plan, {span:g} s, fastest of 5): "
           f"{sims['constant-pull']:.3f} s vs locked {sims['locked']:.3f} s (ratio "
           f"{sims['constant-pull'] / sims['locked']:.2f}; one compiled step serves both, "
-          f"{model.dynamics.rhs.n_instructions():,} instructions per right-hand side); RTF "
+          f"{wide_model.dynamics.rhs.n_instructions():,} instructions per right-hand side); RTF "
           f"{span / sims['constant-pull']:.1f}x")
 
 
