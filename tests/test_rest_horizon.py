@@ -85,3 +85,25 @@ def test_the_idle_machine_is_at_rest_at_once_and_waiting_adds_nothing():
 def test_the_most_settling_is_no_less_than_the_settling():
     with pytest.raises(ParameterError, match="settle_max_s"):
         Horizon(settle_s=5.0, settle_max_s=2.0)
+
+
+def test_the_command_line_and_the_task_set_the_most_settling(tmp_path):
+    import json
+
+    from anchorsim.cli import main
+    from anchorsim.optimize import load_site
+
+    out = tmp_path / "run"
+    assert main(["simulate", "--config", "paper-fit", "--plan", "idle", "--duration", "0.2",
+                 "--settle-max", "0.5", "--dt", "5e-4", "--no-plots", "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["horizon"]["settle_max_s"] == 0.5 and s["rest"]["at_rest"]
+    assert s["duration_s"] == pytest.approx(0.2)  # at rest at once: nothing added
+    f = tmp_path / "site.toml"
+    f.write_text('base = "paper-fit"\n[task]\nplan = "idle"\nsettle_time_s = 1\n'
+                 "settle_max_s = 5\n")
+    assert load_site(f).horizon.settle_max_s == 5.0
+    f.write_text('base = "paper-fit"\n[task]\nplan = "idle"\nsettle_time_s = 3\n'
+                 "settle_max_s = 2\n")
+    with pytest.raises(ParameterError, match="settle_max_s"):
+        load_site(f)
