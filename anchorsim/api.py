@@ -79,21 +79,12 @@ def _until_rest(params: ParameterSet, motion: MotionPlan, horizon: Horizon, dt: 
     """The run the commands judge (on until the machine rests), held in memory: its
     pieces joined into one result (refused, as ``simulate`` is, if its longest would not
     fit in memory)."""
-    from anchorsim.model.simulation import (
-        compiled_integrator,
-        memory_budget_bytes,
-        simulate_over,
-        step_bytes,
-    )
+    from anchorsim.model.simulation import check_in_memory, compiled_integrator, simulate_over
     from anchorsim.model.topology import topology_of
 
     longest = round(horizon.max_duration_s(motion) / dt)
-    need = longest * step_bytes(*compiled_integrator(True, topology_of(params)))
-    if need > memory_budget_bytes():
-        raise ParameterError(
-            f"a run of up to {longest * dt:g} s at {dt:g} s takes up to about "
-            f"{need / 2**30:.3g} GiB in memory, over the {memory_budget_bytes() / 2**30:.3g}"
-            " GiB limit ($ANCHORSIM_MEMORY_GB): `anchorsim simulate` streams it to disk")
+    check_in_memory(longest, dt, *compiled_integrator(True, topology_of(params)),
+                    "`anchorsim simulate` streams it to disk (its longest, waiting for rest)")
     rows = PlotRows(longest + 1)  # every row kept
     for piece in simulate_over(params, motion, horizon, dt=dt):
         rows.add(piece.result)

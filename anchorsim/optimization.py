@@ -196,14 +196,15 @@ def run_optimization(site: Site, mode: str, out_dir: Path, *, plots: bool = True
 
 
 def after_the_moves(site: Site, check: SimulationResult) -> dict[str, float] | None:
-    """Peak tension, smallest wheel load and movement along the slope in the settling time
-    after the cycle, when only the residual sway of the machine and the log is left."""
+    """Peak tension, smallest wheel load and movement along the slope in the settling
+    after the cycle (``settle_time`` and on until the machine rested), when only the
+    residual sway of the machine and the log is left."""
     after = check.time > site.cycle_time
     if site.cycles is not None or not after.any():  # many cycles: the legs' rests
         return None
     loads = check.wheel_loads
     return {
-        "duration_s": site.settle_time,
+        "duration_s": float(check.time[-1] - site.cycle_time),
         "rope_tension_max_kN": float(check.rope_tension[after].max() / 1e3),
         "min_wheel_load_kN": float(loads[after].min() / 1e3),
         "harvester_slide_mm": float(check.displacement("body_x")[-1] * 1e3),

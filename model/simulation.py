@@ -98,8 +98,6 @@ class TipOver:
         return f"the harvester tips over towards {self.side} at t = {self.time_s:.2f} s"
 
 
-
-
 def tip_over_detector(output_names: tuple[str, ...]) -> Callable[[np.ndarray], int | None]:
     """``stop(Y)`` for ``integrate``: the first step at which the machine has tipped over
     (its c.g. beyond one side's tipping line and the other side's wheels in the air)."""
@@ -404,14 +402,21 @@ def simulate(
         run goes through ``simulate_segments``); ``DivergenceError`` if the run diverges.
     """
     run = _prepare(params, plan, dt, duration, compile)
-    need = run.n_steps * step_bytes(run.model, run.integ)
+    check_in_memory(run.n_steps, run.dt, run.model, run.integ,
+                    "simulate_segments streams it in bounded memory (the command line does)")
+    return next(_segments(run, run.n_steps, progress))
+
+
+def check_in_memory(n_steps: int, dt: float, model: HarvesterModel, integ: Integrator,
+                    instead: str) -> None:
+    """Refuse (``ParameterError``) a run of ``n_steps`` held in memory whole that would not
+    fit (``memory_budget_bytes``); ``instead`` says what streams it."""
+    need = n_steps * step_bytes(model, integ)
     if need > memory_budget_bytes():
         raise ParameterError(
-            f"a run of {run.n_steps * run.dt:g} s at {run.dt:g} s ({run.n_steps} steps) takes "
+            f"a run of {n_steps * dt:g} s at {dt:g} s ({n_steps} steps) takes "
             f"about {need / 2**30:.3g} GiB in memory, over the "
-            f"{memory_budget_bytes() / 2**30:.3g} GiB limit ($ANCHORSIM_MEMORY_GB); "
-            "simulate_segments streams it in bounded memory (the command line does)")
-    return next(_segments(run, run.n_steps, progress))
+            f"{memory_budget_bytes() / 2**30:.3g} GiB limit ($ANCHORSIM_MEMORY_GB); {instead}")
 
 
 def simulate_segments(

@@ -58,8 +58,9 @@ def _side(cg: ca.SX, contacts: list, other: list, g_dir: ca.SX) -> dict:
     r = cg - p
     r_perp = r - ca.dot(r, e) * e
     across = _unit(inward - ca.dot(inward, g_hat) * g_hat)
-    return {"p": p, "e": e, "inward": inward, "across": across, "d": ca.dot(r_perp, across),
-            "h": -ca.dot(r_perp, g_hat), "g_share": ca.norm_2(g_across)}
+    return {"p": p, "e": e, "inward": inward, "across": across, "r_perp": r_perp,
+            "d": ca.dot(r_perp, across), "h": -ca.dot(r_perp, g_hat),
+            "g_share": ca.norm_2(g_across)}
 
 
 def stability_signals(cg: ca.SX, mass_points: list, contacts: list, normal_loads: list,
@@ -78,22 +79,21 @@ def stability_signals(cg: ca.SX, mass_points: list, contacts: list, normal_loads
         side, far = sides[s], 1 - s
         e, d, h = side["e"], side["d"], side["h"]
         barrier = m_total * g * side["g_share"] * (ca.sqrt(d**2 + h**2) - h)
-        inertia = ca.dot(R.T @ e, j_body * (R.T @ e))
+        # Each mass point's offset from the line, across it: its share of the machine's
+        # inertia about the line, and its lever when inside the line (restoring).
+        inertia, m_restoring = ca.dot(R.T @ e, j_body * (R.T @ e)), 0
         for m, pos in mass_points:
             r = pos - side["p"]
-            inertia += m * ca.sumsqr(r - ca.dot(r, e) * e)
+            r_perp = r - ca.dot(r, e) * e
+            inertia += m * ca.sumsqr(r_perp)
+            m_restoring += m * ca.fmax(ca.dot(r_perp, side["across"]), 0)
+        m_restoring *= g * side["g_share"]
         # Only a turn towards the line threatens to tip over it: turning away, the c.g.
         # rises on the inside and the energy comes back as the turn reverses, towards it.
         w_e = ca.dot(omega, e)
-        r_cg = cg - side["p"]
-        towards = w_e * ca.dot(ca.cross(e, r_cg - ca.dot(r_cg, e) * e), side["across"]) < 0
+        towards = w_e * ca.dot(ca.cross(e, side["r_perp"]), side["across"]) < 0
         t_line = ca.if_else(towards, 0.5 * inertia * w_e**2, 0.0)
         margin = ca.if_else(d > 0, ca.fmax(1 - t_line / ca.fmax(barrier, 1e-9), -1.0), -1.0)
-        m_restoring = 0
-        for m, pos in mass_points:
-            r = pos - side["p"]
-            m_restoring += m * ca.fmax(ca.dot(r - ca.dot(r, e) * e, side["across"]), 0)
-        m_restoring *= g * side["g_share"]
         m_far = sum(n * ca.dot(c - side["p"], side["inward"])
                     for n, c in zip(normal_loads[far::2], contacts[far::2], strict=True))
         ratio = 1 - m_far / ca.fmax(m_restoring, 1.0)

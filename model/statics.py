@@ -33,7 +33,11 @@ from .parameters import ParameterError, ParameterSet
 
 
 class EquilibriumError(RuntimeError):
-    """No static equilibrium was found (e.g. the machine tips over or lifts every wheel)."""
+    """No static equilibrium was found (e.g. the machine tips over or lifts every wheel).
+
+    ``last``: where Newton's method stopped (``_newton``), for a caller that can tell why."""
+
+    last: np.ndarray | None = None
 
 
 class NoRestStateError(ParameterError):
@@ -126,8 +130,7 @@ def _initial_state(model: HarvesterModel, params: ParameterSet, u0: np.ndarray
 
     # Step 1: no slip (patches where the tyres first touched), rope at S_r0; a wheel that
     # the equilibrium lifts off carries nothing.
-    c_rope = params.si("rope_modulus_GPa") * params.si("rope_metallic_area_mm2") / params.si(
-        "rope_length_m")
+    c_rope = _rope_stiffness(params)
     guess = np.concatenate([_settled_guess(params), [params.si("rope_length_m") - s_r0 / c_rope]])
     # A light rope sags: start from the taut-string sag of its own weight.
     m_rope = params["rope_linear_mass_kg_m"] * params["rope_length_m"]
@@ -300,10 +303,8 @@ def _solve_sliding(st: ca.Function, wheels: _WheelSlips, slipping: np.ndarray,
     # Held where the slide to the need would take it, so every patch has moved the way
     # the machine slides (a patch at its first touch has no direction to slide in).
     a = np.arctan(params["slope_percent"] / 100)
-    need = max(params["harvester_mass_kg"] * 9.81 * (
-        np.sin(a) - params["wheel_friction"] * np.cos(a)), params.si("pretension_kN"))
-    c_rope = params.si("rope_modulus_GPa") * params.si("rope_metallic_area_mm2") / params.si(
-        "rope_length_m")
+    need = max(_slope_need_N(params), params.si("pretension_kN"))
+    c_rope = _rope_stiffness(params)
     e0x = _chord_x(params)
     dx = max(need - params.si("pretension_kN"), 0.0) / c_rope / -e0x + 1e-3
     sol = None
@@ -342,8 +343,21 @@ def _solve_sliding(st: ca.Function, wheels: _WheelSlips, slipping: np.ndarray,
                 raise
             continue
         r = r_j
-    q = q_r
-    return q
+    return q_r
+
+
+def _rope_stiffness(params: ParameterSet) -> float:
+    """The rope's axial stiffness c_r = E f / L [N/m] (paper; model/winch_rope_tree.py)."""
+    return params.si("rope_modulus_GPa") * params.si("rope_metallic_area_mm2") / params.si(
+        "rope_length_m")
+
+
+def _slope_need_N(params: ParameterSet) -> float:
+    """``M g (sin a - mu cos a)`` [N]: what holds the machine on the slope with every wheel
+    at its friction limit, the rope along the slope."""
+    a = np.arctan(params["slope_percent"] / 100)
+    return params["harvester_mass_kg"] * 9.81 * (np.sin(a) - params["wheel_friction"]
+                                                 * np.cos(a))
 
 
 # A wheel carrying less than this share of the mean load where a solve with slipping
@@ -356,9 +370,8 @@ SLIDE_CONTINUATION_STEPS = 4
 
 
 def _no_rest_state(params: ParameterSet, exc: EquilibriumError) -> NoRestStateError:
-    a = np.arctan(params["slope_percent"] / 100)
     mu = params["wheel_friction"]
-    need = params["harvester_mass_kg"] * 9.81 * (np.sin(a) - mu * np.cos(a)) / 1e3
+    need = _slope_need_N(params) / 1e3
     return NoRestStateError(
         f"{params.name}: the parked machine has no rest state near its parked pose: at "
         f"{params['slope_percent']:g} % slope with wheel_friction = {mu:g} every wheel "
