@@ -23,10 +23,27 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0+unknown"
 
-# The subpackage first: its first import binds ``anchorsim.optimize`` to the module, which
-# would replace the function below (``anchorsim.optimize(...)`` then failing on a second
-# call); imported once here, the function keeps the name.
+# The subpackage first: its first import binds ``anchorsim.optimize`` to the module; the
+# name is then freed for the function (found by ``__getattr__``), and a later import of a
+# submodule does not bind it again. The API is imported on first use: a simulation's
+# process does not pay for pandas and the optimiser (issue 21, start-up).
 from . import optimize as _optimize_package  # noqa: F401  (isort: skip)
-from .api import optimize, simulate, sweep
+
+del optimize  # noqa: F821  (bound by the import above)
 
 __all__ = ["__version__", "optimize", "simulate", "sweep"]
+_API = ("optimize", "simulate", "sweep")
+
+
+def __getattr__(name: str) -> object:
+    if name not in _API:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    from . import api
+
+    value = getattr(api, name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_API])

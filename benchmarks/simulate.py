@@ -7,7 +7,8 @@ Prints, measured in this one run on this machine:
 * the time from a new process's start to its first simulated block (cached library);
 * run time of the baseline and the real-time factor (8.5 s / run time), at the default
   step and at the paper's; a whole ``simulate()`` call (statics, modes, outputs) beside it;
-* ratios against (a) a plain C loop over the same generated RK4 step (the floor),
+* ratios against (a) a plain C loop over the same generated RK4 step, edited and compiled
+  as ours (``model.compiled``), its state kept in cache (the floor),
   (b) a Python loop calling the compiled step through zero-copy buffers, and
   (c) SciPy's solve_ivp (RK45) on the same compiled right-hand side at equal accuracy.
 
@@ -28,6 +29,8 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
+
+from anchorsim.model.compiled import CFLAGS, _edit_source
 
 DT, T_END = 5e-4, 8.5  # DEFAULT_DT (checked in main)
 N = round(T_END / DT)
@@ -213,6 +216,7 @@ def _c_loop(step: ca.Function, x0: np.ndarray, U: np.ndarray, k: np.ndarray) -> 
         gen = ca.CodeGenerator("step.c", {"with_header": True})
         gen.add(step)
         gen.generate(tmp + os.sep)
+        _edit_source(Path(tmp) / "step.c")  # the same source and flags as ours
         arr = lambda name, v: f"static casadi_real {name}[{len(v)}] = {{{', '.join(map(repr, map(float, v)))}}};"  # noqa: E731,E501
         main_c = f"""
 #include <stdio.h>
@@ -238,7 +242,8 @@ int main(void) {{
 """
         (Path(tmp) / "main.c").write_text(main_c)
         exe = Path(tmp) / "loop"
-        subprocess.run(["gcc", "-O3", "-march=native", str(Path(tmp) / "step.c"),
+        flags = [f for f in CFLAGS if f not in ("-fPIC", "-shared")]
+        subprocess.run(["gcc", *flags, str(Path(tmp) / "step.c"),
                         str(Path(tmp) / "main.c"), "-o", str(exe), "-lm"], check=True)
         times = [float(subprocess.run([str(exe)], capture_output=True, text=True,
                                       check=True).stdout.split()[0]) for _ in range(5)]

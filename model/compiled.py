@@ -1,15 +1,24 @@
 """Compile CasADi functions to native code once, cached on disk under a structural key.
 
 The key hashes the function's serialised expression graph (not the parameter values,
-which are inputs), CasADi's version and the compiler flags, so a second run with any
-parameters loads the shared library in milliseconds and compiles nothing. Without a C
-compiler the function runs in CasADi's virtual machine (about 8x slower) with a warning.
+which are inputs), CasADi's version, the compiler flags and this module's edits of the
+generated source, so a second run with any parameters loads the shared library in
+milliseconds and compiles nothing. Without a C compiler the function runs in CasADi's
+virtual machine (about 8x slower) with a warning.
+
+Two edits of CasADi's generated C, each measured (benchmarks/simulate.py): ``fmax`` and
+``fmin`` become inline comparisons with the C99 functions' own NaN rule (libm's were 282
+calls per RK4 step), and ``-fno-math-errno`` lets ``sqrt`` be one instruction. Neither
+changes a value beyond the round-off the compiler's contraction into fused multiply-adds
+already moves. ``compile_loop`` writes the time loop itself in C, so a block of steps
+runs as the plain C loop does, without the copies of CasADi's nested ``mapaccum``.
 """
 
 from __future__ import annotations
 
 import atexit
 import contextlib
+import ctypes
 import functools
 import hashlib
 import logging
@@ -19,13 +28,22 @@ import shutil
 import stat
 import subprocess
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 
 log = logging.getLogger(__name__)
 
-CFLAGS = ("-O3", "-march=native", "-fPIC", "-shared")
+CFLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fno-semantic-interposition", "-fPIC",
+          "-shared")
+# What this module changes in CasADi's generated source (part of the cache key).
+SOURCE_EDITS = "inline fmax/fmin 1; native loop 1"
+# C99's fmax/fmin: the larger (smaller) of two numbers, the number when one is NaN.
+_INLINE_MINMAX = {
+    "return fmax(x, y);": "return x > y ? x : (y == y ? y : x);",
+    "return fmin(x, y);": "return x < y ? x : (y == y ? y : x);",
+}
 
 
 def cache_dir() -> Path:
@@ -48,6 +66,7 @@ def structural_key(fn: ca.Function) -> str:
     h.update(fn.serialize().encode())
     h.update(ca.__version__.encode())
     h.update(" ".join(CFLAGS).encode())
+    h.update(SOURCE_EDITS.encode())
     # -march=native code runs only on the processor it was built for.
     h.update(f"{platform.machine()} {_cpu_model()}".encode())
     return h.hexdigest()[:20]
@@ -123,6 +142,58 @@ def _usable_cache() -> Path:
     return fallback
 
 
+def _edit_source(src: Path) -> None:
+    """Inline CasADi's ``fmax``/``fmin`` helpers (they call libm's, not inlined)."""
+    text = src.read_text()
+    for old, new in _INLINE_MINMAX.items():
+        text = text.replace(old, new)
+    src.write_text(text)
+
+
+def _cached_library(name: str, key: str) -> Path | None:
+    """The cached library of ``name`` and ``key`` if present and safe to load, else None
+    (an unsafe one is removed with a warning, to be compiled anew)."""
+    lib = _usable_cache() / f"{name}_{key}.so"
+    if lib.exists() or lib.is_symlink():
+        why = trusted(lib)
+        if why is None:
+            return lib
+        log.warning("will not load %s (%s); compiling it anew", lib, why)
+        with contextlib.suppress(OSError):  # in the user's own folder: safe to replace
+            lib.unlink()
+    return None
+
+
+def _build_library(fn: ca.Function, name: str, key: str, extra_c: str = "") -> Path:
+    """Generate ``fn``'s C (plus ``extra_c``), compile it and publish it in the cache."""
+    cc = compiler()
+    assert cc is not None
+    lib = _usable_cache() / f"{name}_{key}.so"
+    with tempfile.TemporaryDirectory(prefix="anchorsim-cg-") as tmp:
+        src = Path(tmp) / f"{name}.c"
+        gen = ca.CodeGenerator(src.name, {"with_header": False})
+        gen.add(fn)
+        gen.generate(tmp + os.sep)
+        _edit_source(src)
+        if extra_c:
+            src.write_text(src.read_text() + extra_c)
+        out = Path(tmp) / lib.name
+        log.info("compiling %s (%s) once; cached in %s", name, key, lib.parent)
+        subprocess.run([cc, *CFLAGS, str(src), "-o", str(out), "-lm"], check=True,
+                       capture_output=True)
+        # Atomic publish: a concurrent run sees either no library or a complete one.
+        tmp_lib = lib.with_suffix(f".{os.getpid()}.tmp")
+        shutil.copyfile(out, tmp_lib)
+        tmp_lib.chmod(0o700)
+        os.replace(tmp_lib, lib)
+    return lib
+
+
+def _no_compiler_warning() -> None:
+    log.warning("no C compiler found: running the model in CasADi's virtual machine "
+                "(~8x slower); install gcc for full speed")
+
+
 def compile_function(fn: ca.Function) -> tuple[ca.Function, bool]:
     """A native-code version of ``fn`` (from the cache when present).
 
@@ -132,32 +203,179 @@ def compile_function(fn: ca.Function) -> tuple[ca.Function, bool]:
         ``compiled`` is False when no compiler was available and ``fn`` itself is returned.
     """
     key = structural_key(fn)
-    folder = _usable_cache()
-    lib = folder / f"{fn.name()}_{key}.so"
-    if lib.exists() or lib.is_symlink():
-        why = trusted(lib)
-        if why is None:
-            return ca.external(fn.name(), str(lib)), True
-        log.warning("will not load %s (%s); compiling it anew", lib, why)
-        with contextlib.suppress(OSError):  # in the user's own folder: safe to replace
-            lib.unlink()
-    cc = compiler()
-    if cc is None:
-        log.warning("no C compiler found: running the model in CasADi's virtual machine "
-                    "(~8x slower); install gcc for full speed")
-        return fn, False
-    with tempfile.TemporaryDirectory(prefix="anchorsim-cg-") as tmp:
-        src = Path(tmp) / f"{fn.name()}.c"
-        gen = ca.CodeGenerator(src.name, {"with_header": False})
-        gen.add(fn)
-        gen.generate(tmp + os.sep)
-        out = Path(tmp) / lib.name
-        log.info("compiling %s (%s) once; cached in %s", fn.name(), key, lib.parent)
-        subprocess.run([cc, *CFLAGS, str(src), "-o", str(out), "-lm"], check=True,
-                       capture_output=True)
-        # Atomic publish: a concurrent run sees either no library or a complete one.
-        tmp_lib = lib.with_suffix(f".{os.getpid()}.tmp")
-        shutil.copyfile(out, tmp_lib)
-        tmp_lib.chmod(0o700)
-        os.replace(tmp_lib, lib)
+    lib = _cached_library(fn.name(), key)
+    if lib is None:
+        if compiler() is None:
+            _no_compiler_warning()
+            return fn, False
+        lib = _build_library(fn, fn.name(), key)
     return ca.external(fn.name(), str(lib)), True
+
+
+_LOOP_C = """
+#include <stdlib.h>
+/* anchorsim: n steps of {step} in a plain loop, each step's state and outputs written
+   straight into column i of X and Y (no copies); W advances {nw} numbers a step, k and h
+   are the same for every step. Returns the step's error code, 0 when all went well. */
+CASADI_SYMBOL_EXPORT int {loop}(const casadi_real* x0, const casadi_real* W,
+    const casadi_real* k, const casadi_real* h, casadi_real* X, casadi_real* Y,
+    long long n) {{
+  const casadi_real* arg[{sz_arg}];
+  casadi_real* res[{sz_res}];
+  casadi_int* iw = (casadi_int*) malloc(sizeof(casadi_int) * {sz_iw});
+  casadi_real* w = (casadi_real*) malloc(sizeof(casadi_real) * {sz_w});
+  long long i;
+  int flag = !iw || !w;
+  for (i = 0; i < n && !flag; ++i) {{
+    arg[0] = i ? X + (i - 1) * {nx} : x0;
+    arg[1] = W + i * {nw};
+    arg[2] = k;
+    arg[3] = h;
+    res[0] = X + i * {nx};
+    res[1] = Y + i * {ny};
+    flag = {step}(arg, res, iw, w, 0);
+  }}
+  free(iw);
+  free(w);
+  return flag;
+}}
+"""
+
+_ADJOINT_LOOP_C = """
+#include <stdlib.h>
+/* anchorsim: the reverse sweep of n steps of {step} through the stored states X (row i
+   the state before step i), for m = {m} seed directions at once: per step, the seeds on
+   its state (aX, row i + 1, plus what the later steps carried back) and on its outputs
+   (aY, row i) go through {rev}, the step's reverse mode; the derivative with respect to
+   the step's start state is carried on, the one with respect to k summed in gk. */
+CASADI_SYMBOL_EXPORT int {loop}(const casadi_real* X, const casadi_real* W,
+    const casadi_real* k, const casadi_real* h, const casadi_real* aX,
+    const casadi_real* aY, casadi_real* carry, casadi_real* gk, long long n) {{
+  const casadi_real* arg[{sz_arg}];
+  casadi_real* res[{sz_res}];
+  casadi_int* iw = (casadi_int*) malloc(sizeof(casadi_int) * {sz_iw});
+  casadi_real* w = (casadi_real*) malloc(sizeof(casadi_real) * {sz_w});
+  casadi_real seed[{mx}], ak[{mk}];
+  long long i;
+  int j, flag = !iw || !w;
+  for (i = n - 1; i >= 0 && !flag; --i) {{
+    for (j = 0; j < {mx}; ++j) seed[j] = aX[(i + 1) * {mx} + j] + carry[j];
+    arg[0] = X + i * {nx};
+    arg[1] = W + i * {nw};
+    arg[2] = k;
+    arg[3] = h;
+    arg[4] = 0;
+    arg[5] = 0;
+    arg[6] = seed;
+    arg[7] = aY + i * {my};
+    res[0] = carry;
+    res[1] = 0;
+    res[2] = ak;
+    res[3] = 0;
+    flag = {rev}(arg, res, iw, w, 0);
+    for (j = 0; j < {mk}; ++j) gk[j] += ak[j];
+  }}
+  free(iw);
+  free(w);
+  return flag;
+}}
+"""
+
+
+@dataclass(frozen=True)
+class NativeLoop:
+    """``n`` steps of a step function ``(x, w, k, h) -> (x1, y)`` in compiled C.
+
+    Call with C-contiguous float64 arrays: ``x0`` (nx), ``W`` (n × nw), ``k``, ``h`` (1),
+    and the results ``X`` (n × nx) and ``Y`` (n × ny), written in place.
+    """
+
+    nx: int
+    nw: int
+    ny: int
+    path: Path
+    _fn: ctypes._CFuncPtr
+
+    def __call__(self, x0, W, k, h, X, Y, n: int) -> None:
+        if self._fn(x0.ctypes.data, W.ctypes.data, k.ctypes.data, h.ctypes.data,
+                    X.ctypes.data, Y.ctypes.data, n):
+            raise RuntimeError(f"the compiled step in {self.path} failed")
+
+
+def _step_sizes(step: ca.Function) -> tuple[int, int, int]:
+    """``(nx, nw, ny)`` of a dense step ``(x, w, k, h) -> (x1, y)``."""
+    if not all(step.sparsity_in(i).is_dense() for i in range(4)) or not all(
+            step.sparsity_out(i).is_dense() for i in range(2)):
+        raise ValueError(f"{step.name()}: a native loop needs dense inputs and outputs")
+    return (step.sparsity_in(0).numel(), step.sparsity_in(1).numel(),
+            step.sparsity_out(1).numel())
+
+
+def _work_sizes(fn: ca.Function) -> dict[str, int]:
+    return {"sz_arg": max(fn.sz_arg(), 8), "sz_res": max(fn.sz_res(), 4),
+            "sz_iw": max(fn.sz_iw(), 1), "sz_w": max(fn.sz_w(), 1)}
+
+
+def _loaded(lib: Path, name: str, n_pointers: int) -> ctypes._CFuncPtr:
+    fn = getattr(ctypes.CDLL(str(lib)), name)
+    fn.restype = ctypes.c_int
+    fn.argtypes = [ctypes.c_void_p] * n_pointers + [ctypes.c_longlong]
+    return fn
+
+
+def compile_loop(step: ca.Function, key: str | None = None) -> NativeLoop | None:
+    """A ``NativeLoop`` over ``step`` (from the cache when present), or None without a C
+    compiler. ``step`` is ``(x, w, k, h) -> (x1, y)``, dense, as ``build_integrator``'s;
+    ``key`` its ``structural_key``, when known (computing it costs 0.05 s)."""
+    nx, nw, ny = _step_sizes(step)
+    name = f"{step.name()}_loop"
+    key = key or structural_key(step)
+    lib = _cached_library(name, key)
+    if lib is None:
+        if compiler() is None:
+            return None
+        extra = _LOOP_C.format(step=step.name(), loop=name, nx=nx, nw=nw, ny=ny,
+                               **_work_sizes(step))
+        lib = _build_library(step, name, key, extra)
+    return NativeLoop(nx, nw, ny, lib, _loaded(lib, name, 6))
+
+
+@dataclass(frozen=True)
+class NativeAdjoint:
+    """The reverse sweep of a ``NativeLoop``'s ``n`` steps for ``m`` seed directions.
+
+    Call with C-contiguous float64 arrays: the states ``X`` ((n + 1) × nx), ``W``
+    (n × nw), ``k``, ``h`` (1), the seeds ``aX`` ((n + 1) × m × nx) and ``aY``
+    (n × m × ny), and the results ``carry`` (m × nx: in, the seed already carried onto
+    the last state, usually zeros; out, the derivative with respect to ``X[0]`` less its
+    own seed) and ``gk`` (m × nk, summed into).
+    """
+
+    m: int
+    path: Path
+    _fn: ctypes._CFuncPtr
+
+    def __call__(self, X, W, k, h, aX, aY, carry, gk, n: int) -> None:
+        if self._fn(X.ctypes.data, W.ctypes.data, k.ctypes.data, h.ctypes.data,
+                    aX.ctypes.data, aY.ctypes.data, carry.ctypes.data, gk.ctypes.data, n):
+            raise RuntimeError(f"the compiled adjoint in {self.path} failed")
+
+
+def compile_adjoint_loop(step: ca.Function, m: int) -> NativeAdjoint | None:
+    """A ``NativeAdjoint`` of ``step`` for ``m`` directions (from the cache when present),
+    or None without a C compiler. The step's reverse mode recomputes the step from its
+    stored start state, so the sweep needs the forward run's states and nothing else."""
+    nx, nw, ny = _step_sizes(step)
+    nk = step.sparsity_in(2).numel()
+    rev = step.reverse(m)
+    name = f"{step.name()}_adjoint{m}_loop"
+    key = structural_key(rev)
+    lib = _cached_library(name, key)
+    if lib is None:
+        if compiler() is None:
+            return None
+        extra = _ADJOINT_LOOP_C.format(step=step.name(), rev=rev.name(), loop=name, m=m,
+                                       nx=nx, nw=nw, mx=m * nx, my=m * ny, mk=m * nk,
+                                       **_work_sizes(rev))
+        lib = _build_library(rev, name, key, extra)
+    return NativeAdjoint(m, lib, _loaded(lib, name, 8))

@@ -1,22 +1,29 @@
 """Fixed-step RK4 over the horizon, folded into compiled blocks of steps.
 
-One compiled block advances ``BLOCK`` steps (``mapaccum``); a Python loop over blocks
-feeds inputs and collects states through CasADi's zero-copy buffers, shows progress and
-stops a diverging run at the first bad block. The block size is fixed, so one compiled
-library serves every horizon, step size and parameter set.
+One compiled block advances ``BLOCK`` steps: a loop in C over the generated step
+(``compiled.compile_loop``), or, without a C compiler, CasADi's ``mapaccum`` in its
+virtual machine. A Python loop over blocks feeds inputs and collects states in place,
+shows progress and stops a diverging run at the first bad block. The block size is
+fixed, so one compiled library serves every horizon, step size and parameter set.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from fractions import Fraction
 
 import casadi as ca
 import numpy as np
 
-from .compiled import compile_function
+from .compiled import (
+    NativeAdjoint,
+    NativeLoop,
+    compile_adjoint_loop,
+    compile_function,
+    compile_loop,
+)
 from .lagrange import Dynamics
 from .rk import RK4, ButcherTableau, rk_step
 
@@ -49,7 +56,9 @@ class Integrator:
 
     ``nu`` is the number of per-stage inputs the block takes (``w``) and ``nk`` the length
     of its constant vector (the model's constants, then the drive's); ``adjoint`` is the
-    block's reverse-mode derivative with ``adjoint_directions`` seed directions, if built.
+    block's reverse-mode derivative with ``adjoint_directions`` seed directions, if built;
+    ``native`` the step's loop in C and ``native_adjoint`` its reverse sweep (``block``
+    and ``adjoint`` are then not compiled: they are the fallback without a C compiler).
     """
 
     block: ca.Function
@@ -63,6 +72,8 @@ class Integrator:
     compiled: bool
     adjoint: ca.Function | None = None
     adjoint_directions: int = 0
+    native: NativeLoop | None = None
+    native_adjoint: NativeAdjoint | None = None
 
 
 def build_integrator(dynamics: Dynamics, outputs: ca.Function, prescribed: ca.Function,
@@ -104,13 +115,23 @@ def build_integrator(dynamics: Dynamics, outputs: ca.Function, prescribed: ca.Fu
     block = ca.Function(f"{name}{steps}", [x0, W, k, h], [X, Y], ["x0", "W", "k", "h"],
                         ["X", "Y"])
     adjoint = block.reverse(adjoint_directions) if adjoint_directions else None
-    compiled = False
-    if compile:
-        block, compiled = compile_function(block)
-        if adjoint is not None:
-            adjoint, _ = compile_function(adjoint)
-    return Integrator(block, full, nx, nw, nk + nd, ny, steps, tableau.nodes, compiled,
-                      adjoint, adjoint_directions)
+    integ = Integrator(block, full, nx, nw, nk + nd, ny, steps, tableau.nodes, False,
+                       adjoint, adjoint_directions)
+    return compile_integrator(integ) if compile else integ
+
+
+def compile_integrator(integ: Integrator, step_key: str | None = None) -> Integrator:
+    """``integ`` with its native loops (from the cache when present; ``step_key``: the
+    step's ``compiled.structural_key`` when known), or, without a C compiler, with its
+    block and adjoint compiled as CasADi functions where possible."""
+    native = compile_loop(integ.step, step_key)
+    if native is not None:
+        m = integ.adjoint_directions
+        return replace(integ, compiled=True, native=native,
+                       native_adjoint=compile_adjoint_loop(integ.step, m) if m else None)
+    block, compiled = compile_function(integ.block)
+    adjoint = compile_function(integ.adjoint)[0] if integ.adjoint is not None else None
+    return replace(integ, block=block, adjoint=adjoint, compiled=compiled)
 
 
 def stage_times(integ: Integrator, h: float, n_steps: int) -> np.ndarray:
@@ -163,11 +184,13 @@ def integrate(integ: Integrator, x0: np.ndarray, inputs: Callable[[np.ndarray], 
     out = np.empty((n_blocks * B + 1, integ.nx))
     out[0] = x0
     outy = np.empty((n_blocks * B, integ.ny))
-    buf, run = integ.block.buffer()
     kin = np.ascontiguousarray(k, dtype=float)
     hin = np.array([h])
-    buf.set_arg(2, memoryview(kin))
-    buf.set_arg(3, memoryview(hin))
+    native = integ.native
+    if native is None:
+        buf, run = integ.block.buffer()
+        buf.set_arg(2, memoryview(kin))
+        buf.set_arg(3, memoryview(hin))
     # All stage-time inputs in one vectorised call (padded to whole blocks), laid out as
     # the block wants them: per step, its stages' input columns (column-major).
     U_all = np.ascontiguousarray(stage_inputs(integ, inputs, h, n_steps), dtype=float)
@@ -176,11 +199,15 @@ def integrate(integ: Integrator, x0: np.ndarray, inputs: Callable[[np.ndarray], 
     while done < n_steps:
         n = min(B, n_steps - done)
         first = done * len(nodes)
-        buf.set_arg(0, memoryview(out[done]))
-        buf.set_arg(1, memoryview(U_all[first : first + per_block].reshape(-1)))
-        buf.set_res(0, memoryview(out[done + 1 : done + B + 1].reshape(-1)))
-        buf.set_res(1, memoryview(outy[done : done + B].reshape(-1)))
-        run()
+        if native is not None:
+            native(out[done], U_all[first : first + per_block], kin, hin,
+                   out[done + 1 : done + B + 1], outy[done : done + B], n)
+        else:
+            buf.set_arg(0, memoryview(out[done]))
+            buf.set_arg(1, memoryview(U_all[first : first + per_block].reshape(-1)))
+            buf.set_res(0, memoryview(out[done + 1 : done + B + 1].reshape(-1)))
+            buf.set_res(1, memoryview(outy[done : done + B].reshape(-1)))
+            run()
         X = out[done + 1 : done + n + 1]
         if not np.isfinite(X).all() or np.abs(X).max() > bound:
             bad = ~np.isfinite(X).all(axis=1) | (np.abs(X).max(axis=1) > bound)
@@ -214,6 +241,16 @@ def integrate_adjoint(integ: Integrator, X: np.ndarray, inputs: Callable[[np.nda
     n = X.shape[0] - 1
     if aX.shape != (m, n + 1, integ.nx) or aY.shape != (m, n, integ.ny):
         raise ValueError(f"seeds must be ({m}, {n + 1}, {integ.nx}) and ({m}, {n}, {integ.ny})")
+    if integ.native_adjoint is not None:
+        W = np.ascontiguousarray(stage_inputs(integ, inputs, h, n))
+        aXt = np.ascontiguousarray(aX.transpose(1, 0, 2))  # per step: m seeds side by side
+        aYt = np.ascontiguousarray(aY.transpose(1, 0, 2))
+        carry = np.zeros((m, integ.nx))
+        gk = np.zeros((m, integ.nk))
+        integ.native_adjoint(np.ascontiguousarray(X, dtype=float), W,
+                             np.ascontiguousarray(k, dtype=float), np.array([h]), aXt, aYt,
+                             carry, gk, n)
+        return carry + aX[:, 0], gk
     nb = -(-n // B)
     aXp = np.zeros((m, nb * B + 1, integ.nx))
     aXp[:, : n + 1] = aX

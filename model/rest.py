@@ -19,8 +19,10 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
+from .compiled import compile_function
 from .coordinates import PAPER_LAYOUT, Layout
 
 # [s] the most settling after the last move that a command simulates, waiting for rest,
@@ -43,6 +45,27 @@ class RestThresholds:
 
 
 REST = RestThresholds()
+
+# Per energy function: the function and its kinetic energy over n columns, compiled
+# (evaluated in CasADi's virtual machine it cost 28 ms a window, a fifth of a judged run).
+_KINETIC: dict[int, tuple[ca.Function, ca.Function, dict[int, ca.Function]]] = {}
+
+
+def kinetic_energies(energy: ca.Function, x: np.ndarray, u: np.ndarray, p: np.ndarray
+                     ) -> np.ndarray:
+    """The kinetic energy ``T`` of ``(T, V) = energy(x, u, p)`` at each column of ``x``
+    (``u`` and ``p`` the same for all) [J]."""
+    found = _KINETIC.get(id(energy))
+    if found is None or found[0] is not energy:
+        xs, us, ps = (ca.SX.sym(n, energy.sparsity_in(i)) for i, n in
+                      enumerate(("x", "u", "p")))
+        kinetic = ca.Function("kinetic_energy", [xs, us, ps], [energy(xs, us, ps)[0]])
+        found = _KINETIC[id(energy)] = (energy, compile_function(kinetic)[0], {})
+    _, kinetic, maps = found
+    n = x.shape[1]
+    if n not in maps:
+        maps[n] = kinetic.map(f"kinetic_energy_{n}", "serial", n, [1, 2], [])
+    return np.asarray(maps[n](x, u, p)).ravel()
 
 
 @dataclass(frozen=True)
@@ -129,9 +152,7 @@ class RestProbe:
         if not self._time.size:  # the run ended with the crane moving
             return RestState(False, math.inf, math.inf, math.inf, 0.0, settle, t)
         rows = self._states[::-1][:: self._every][::-1]
-        n = rows.shape[0]
-        kinetic = np.asarray(self._energy.map(n)(rows.T, np.tile(self._u, (n, 1)).T,
-                                                 np.tile(self._p, (n, 1)).T)[0]).ravel()
+        kinetic = kinetic_energies(self._energy, rows.T, self._u, self._p)
         rate = float(np.degrees(np.abs(self._states[:, self._body_rates]).max()))
         speed = float(np.linalg.norm(self._states[:, self._body_speed], axis=1).max() * 1e3)
         ke = float(kinetic.max())

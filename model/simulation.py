@@ -7,10 +7,9 @@ import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from functools import cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from anchorsim.trajectories import (
     LINKS,
@@ -21,10 +20,18 @@ from anchorsim.trajectories import (
     load_plan,
 )
 
+from .build_cache import cached_build
+from .compiled import structural_key
 from .coordinates import Layout
 from .harvester import HarvesterModel, build_model
 from .horizon import Horizon
-from .integrate import DivergenceError, Integrator, build_integrator, integrate
+from .integrate import (
+    DivergenceError,
+    Integrator,
+    build_integrator,
+    compile_integrator,
+    integrate,
+)
 from .modes import ModalAnalysis, parked_modes
 from .parameters import ParameterError, ParameterSet, load_parameters
 from .rest import RestProbe, RestState
@@ -32,6 +39,9 @@ from .stability import AIRBORNE_SIDE_N
 from .statics import InitialState
 from .statistics import RunStatistics
 from .topology import PAPER, Topology, topology_of
+
+if TYPE_CHECKING:  # pandas is imported where a table is made (0.4 s of start-up)
+    import pandas as pd
 
 # [s] chosen by accuracy: the largest step of 0.1 / 0.25 / 0.5 / 1 / 2 ms with every judged
 # figure of the validation cases within model.accuracy's tolerances of a 0.025 ms run
@@ -58,10 +68,16 @@ class UnstableStepError(ValueError):
 def compiled_integrator(compile: bool = True, topology: Topology = PAPER
                         ) -> tuple[HarvesterModel, Integrator]:
     """The model of ``topology`` (``model.topology``; the paper's by default) and its
-    compiled RK4 block (built once per process and topology)."""
-    model = build_model(topology)
-    return model, build_integrator(model.dynamics, model.outputs, model.prescribed,
-                                   compile=compile)
+    compiled RK4 block (built once per process and topology, and kept on disk between
+    processes: ``model.build_cache``)."""
+    def make() -> tuple[HarvesterModel, Integrator, str]:
+        model = build_model(topology)
+        integ = build_integrator(model.dynamics, model.outputs, model.prescribed,
+                                 compile=False)
+        return model, integ, structural_key(integ.step)
+
+    model, integ, key = cached_build("harvester", (topology,), make)
+    return model, compile_integrator(integ, key) if compile else integ
 
 
 def plan_inputs(plan: MotionPlan) -> Callable[[np.ndarray], np.ndarray]:
@@ -289,6 +305,8 @@ class SimulationResult:
         s = self.plan.sample(self.time - self.plan_t0)
         for i, info in enumerate(LINKS):
             cols[f"{info.name}_q_{info.unit}"] = s.q[:, i] / info.to_si
+        import pandas as pd
+
         df = pd.DataFrame(cols)
         self._frame["df"] = df
         return df

@@ -20,11 +20,14 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
+from anchorsim.model.build_cache import MODEL_SOURCES, cached_build
+from anchorsim.model.compiled import structural_key
 from anchorsim.model.harvester import INTERNAL_KEYS
 from anchorsim.model.integrate import (
     Drive,
     Integrator,
     build_integrator,
+    compile_integrator,
     integrate,
     integrate_adjoint,
 )
@@ -69,12 +72,19 @@ def _link_drive(width: float) -> Drive:
 def opt_integrator(width: float = SMOOTHING_WIDTH, topology: Topology = PAPER) -> Integrator:
     """The optimiser's compiled block (link motion inside) and its adjoint with one
     direction per measure (``Evaluator.MEASURES``): one backward sweep gives all three
-    gradients at about twice the cost of one. Built once per topology, then loaded from the
-    disk cache."""
-    model, _ = compiled_integrator(True, topology)
-    return build_integrator(model.dynamics, model.outputs, model.prescribed,
-                            drive=_link_drive(width), name="opt_block",
-                            adjoint_directions=len(Evaluator.MEASURES))
+    gradients (its step, the RK4 step's reverse mode for three directions, has 6.6 times
+    the forward step's instructions: benchmarks/optimize.py measures the sweep against a
+    simulation). Built once per topology and kept on disk (``model.build_cache``)."""
+    def make() -> tuple[Integrator, str]:
+        model, _ = compiled_integrator(False, topology)
+        integ = build_integrator(model.dynamics, model.outputs, model.prescribed,
+                                 drive=_link_drive(width), name="opt_block",
+                                 adjoint_directions=len(Evaluator.MEASURES), compile=False)
+        return integ, structural_key(integ.step)
+
+    integ, key = cached_build("optimiser", (width, topology), make,
+                              (*MODEL_SOURCES, "anchorsim.optimize"))
+    return compile_integrator(integ, key)
 
 
 @dataclass(frozen=True)

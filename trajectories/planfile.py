@@ -12,14 +12,16 @@ import json
 import math
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from .errors import PlanError
 from .links import LINK_NAMES, LINKS, LinkInfo, LinkMotion
 from .plan import MotionPlan
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 FORMAT = "anchorsim-plan/1"
 BUILTIN_PLANS: tuple[str, ...] = ("paper", "idle")
@@ -244,4 +246,6 @@ def setpoints_frame(plan: MotionPlan, rate_hz: float) -> pd.DataFrame:
         cols[f"{info.name}_q_{u}"] = s.q[:, i] * k
         cols[f"{info.name}_qd_{u}_s"] = s.qd[:, i] * k
         cols[f"{info.name}_qdd_{u}_s2"] = s.qdd[:, i] * k
+    import pandas as pd
+
     return pd.DataFrame(cols)
