@@ -16,13 +16,6 @@ the optimiser in ``anchorsim.optimize`` (folders ``model/``, ``trajectories/`` a
 ``optimize/`` of the repository).
 """
 
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("anchorsim")
-except PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0+unknown"
-
 # The subpackage first: its first import binds ``anchorsim.optimize`` to the module; the
 # name is then freed for the function (found by ``__getattr__``), and a later import of a
 # submodule does not bind it again. The API is imported on first use: a simulation's
@@ -35,15 +28,27 @@ __all__ = ["__version__", "optimize", "simulate", "sweep"]
 _API = ("optimize", "simulate", "sweep")
 
 
-def __getattr__(name: str) -> object:
-    if name not in _API:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    from . import api
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version  # 0.04 s: when asked
 
-    value = getattr(api, name)
+    try:
+        return version("anchorsim")
+    except PackageNotFoundError:  # running from a source tree that is not installed
+        return "0+unknown"
+
+
+def __getattr__(name: str) -> object:
+    if name == "__version__":
+        value: object = _version()
+    elif name in _API:
+        from . import api
+
+        value = getattr(api, name)
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
     globals()[name] = value
     return value
 
 
 def __dir__() -> list[str]:
-    return sorted([*globals(), *_API])
+    return sorted([*globals(), *_API, "__version__"])

@@ -129,15 +129,17 @@ def sweep(axes: dict[str, str | float], config: str | Path | Mapping | Parameter
 
 
 def optimize(site: str | Path | None = None, config: str | None = None, *,
-             mode: str = "both", max_iter: int = 30):
+             mode: str = "both", max_iter: int = 30, workers: int = 1):
     """Pre-tension and link timing with the lowest peak rope tension within the margins.
 
     ``site`` is a site file (default: the paper's baseline site built on ``config``, or
     ``config`` itself when it is a file: a config file is a site file);
     ``mode`` is ``"both"``, ``"pretension"`` or ``"timing"``. Returns an
     ``OptimizationResult`` (``.record`` as in optimum.json, ``.plan`` to export,
-    ``.feasible``, ``.plot()``). Raises ``optimize.InfeasibleSiteError`` with a diagnosis
-    when statics alone rule the requirements out.
+    ``.feasible``, ``.plot()``). ``workers=2`` solves the two starts at the same time
+    (the second in a spawned process: a script needs the ``if __name__ == "__main__":``
+    guard). Raises ``optimize.InfeasibleSiteError`` with a diagnosis when statics alone
+    rule the requirements out.
     """
     from anchorsim.optimize import load_site
 
@@ -149,7 +151,8 @@ def optimize(site: str | Path | None = None, config: str | None = None, *,
 
     if site is None and (is_config_file(config) or isinstance(config, Mapping)):
         site, config = config, None  # one language: a config file is a site file
-    return optimize_and_check(load_site(site, base=config), mode, max_iter=max_iter)
+    return optimize_and_check(load_site(site, base=config), mode, max_iter=max_iter,
+                              workers=workers)
 
 
 def run_figures(stats: RunStatistics) -> dict[str, Any]:

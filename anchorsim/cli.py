@@ -685,9 +685,8 @@ def optimize(site_file: Path | None, config: str | None, pretension_only: bool,
     import dataclasses
 
     site = dataclasses.replace(site, requirements=requirements)  # options override the file
-    if (workers is not None or risk_seed is not None) and risk_samples is None:
-        raise click.UsageError("--workers and --risk-seed go with --risk-samples (the "
-                               "optimiser's two starts run in this process)")
+    if risk_seed is not None and risk_samples is None:
+        raise click.UsageError("--risk-seed goes with --risk-samples")
     if risk_samples is None:
         _say_nominal(site.uncertain)
     run_optimization(site, mode, _out(out_dir, "optimize"), plots=not no_plots,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -87,10 +88,11 @@ class OptimizationResult:
 
 def optimize_and_check(site: Site, mode: str, *, max_iter: int = 30,
                        progress: Callable[[int, dict[str, float]], None] | None = None,
-                       ) -> OptimizationResult:
-    """Optimise and re-simulate the exported plan and the baseline at the default step."""
+                       workers: int = 1) -> OptimizationResult:
+    """Optimise and re-simulate the exported plan and the baseline at the default step
+    (``workers`` = 2: the optimiser's two starts at the same time, ``optimize_site``)."""
     check_resimulation_memory(site)  # before the work, as the optimiser's own runs
-    opt = optimize_site(site, mode, max_iter=max_iter, progress=progress)
+    opt = optimize_site(site, mode, max_iter=max_iter, progress=progress, workers=workers)
     params = site.params.replace(source="optimum", pretension_kN=opt.candidate.pretension_kN)
     # Over the optimiser's horizon (the cycle time and the settling time after it, or the
     # site's cycles), at the model's full resolution; the baseline the same way.
@@ -180,7 +182,9 @@ def run_optimization(site: Site, mode: str, out_dir: Path, *, plots: bool = True
                      observer: Callable[[str, int, int | None], None] | None = None
                      ) -> dict[str, Any]:
     """Optimise, re-simulate the exported plan at the default step (with ``risk_samples``:
-    re-judge it over the site's ``[uncertain]`` inputs), write the folder atomically."""
+    re-judge it over the site's ``[uncertain]`` inputs), write the folder atomically.
+    ``workers``: processes for the two starts (at most 2 used) and the risk samples
+    (None: one per core)."""
     req = site.requirements
     if risk_samples is not None:
         from anchorsim.model.parameters import ParameterError
@@ -205,7 +209,8 @@ def run_optimization(site: Site, mode: str, out_dir: Path, *, plots: bool = True
             bar.set_postfix(peak_kN=f"{m['true_peak_kN']:.2f}", slide_mm=f"{m['slide_mm']:.1f}")
 
         try:
-            res = optimize_and_check(site, mode, max_iter=max_iter, progress=progress)
+            res = optimize_and_check(site, mode, max_iter=max_iter, progress=progress,
+                                     workers=workers or os.cpu_count() or 1)
         except InfeasibleSiteError as exc:
             record = {"status": "infeasible", "diagnosis": exc.diagnosis, "message": str(exc),
                       "required_rope_safety_factor": req.rope_safety_factor,

@@ -67,8 +67,6 @@ def main() -> None:
     simulation.compiled_integrator()
     cached_s = time.perf_counter() - t0
 
-    first_block = _first_block_in_new_process()
-
     plan = load_plan("paper")
     inputs = simulation.plan_inputs(plan)
     u0 = inputs(np.array([0.0]))[0]
@@ -80,6 +78,8 @@ def main() -> None:
     n_paper = round(T_END / PAPER_DT)
     paper_s = timed(lambda: integrate(integ, init.x0, inputs, k, PAPER_DT, n_paper), repeat=3)
     whole_s = timed(lambda: simulation.simulate(params, plan), repeat=5)
+    # After a whole run, so that everything a run builds is in the cache (model.build_cache)
+    first_block = min(_first_block_in_new_process() for _ in range(3))
 
     # (a) plain C loops over the same generated step: the RK4 step alone, and the step with
     # the crane kinematics at its stage times and the outputs, i.e. the work of ours.
@@ -119,7 +119,8 @@ def main() -> None:
     print(f"baseline: {T_END} s of operation at dt = {DT * 1e3:g} ms ({N} RK4 steps), "
           f"parameter set 'paper', plan 'paper'")
     print(f"build + compile (fresh cache): {compile_s:.2f} s; load when cached: {cached_s:.2f} s")
-    print(f"new process to its first simulated block (cached): {first_block:.2f} s (target < 1 s)")
+    print(f"new process to its first simulated block (cached, fastest of 3): "
+          f"{first_block:.2f} s (target < 0.5 s)")
     print(f"run: {run_s:.3f} s (fastest of 5) -> real-time factor {T_END / run_s:.1f}x "
           f"(target >= 100x, i.e. <= {T_END / 100:.3f} s); per step {run_s / N * 1e6:.1f} us")
     print(f"whole simulate() call (statics, modes, inputs, outputs): {whole_s:.3f} s -> "

@@ -38,7 +38,7 @@ log = logging.getLogger(__name__)
 CFLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fno-semantic-interposition", "-fPIC",
           "-shared")
 # What this module changes in CasADi's generated source (part of the cache key).
-SOURCE_EDITS = "inline fmax/fmin 1; native loop 1"
+SOURCE_EDITS = "inline fmax/fmin 1; native loop 1; adjoint loop 2"
 # C99's fmax/fmin: the larger (smaller) of two numbers, the number when one is NaN.
 _INLINE_MINMAX = {
     "return fmax(x, y);": "return x > y ? x : (y == y ? y : x);",
@@ -245,9 +245,10 @@ _ADJOINT_LOOP_C = """
 #include <stdlib.h>
 /* anchorsim: the reverse sweep of n steps of {step} through the stored states X (row i
    the state before step i), for m = {m} seed directions at once: per step, the seeds on
-   its state (aX, row i + 1, plus what the later steps carried back) and on its outputs
-   (aY, row i) go through {rev}, the step's reverse mode; the derivative with respect to
-   the step's start state is carried on, the one with respect to k summed in gk. */
+   its end state (aX[d, i + 1], plus what the later steps carried back) and on its outputs
+   (aY[d, i]) go through {rev}, the step's reverse mode; the derivative with respect to
+   the step's start state is carried on, the one with respect to k summed in gk. aX is
+   m x (n + 1) x nx and aY m x n x ny, row-major, as the caller keeps them. */
 CASADI_SYMBOL_EXPORT int {loop}(const casadi_real* X, const casadi_real* W,
     const casadi_real* k, const casadi_real* h, const casadi_real* aX,
     const casadi_real* aY, casadi_real* carry, casadi_real* gk, long long n) {{
@@ -255,11 +256,15 @@ CASADI_SYMBOL_EXPORT int {loop}(const casadi_real* X, const casadi_real* W,
   casadi_real* res[{sz_res}];
   casadi_int* iw = (casadi_int*) malloc(sizeof(casadi_int) * {sz_iw});
   casadi_real* w = (casadi_real*) malloc(sizeof(casadi_real) * {sz_w});
-  casadi_real seed[{mx}], ak[{mk}];
+  casadi_real seed[{mx}], seed_y[{my}], ak[{mk}];
   long long i;
-  int j, flag = !iw || !w;
+  int d, j, flag = !iw || !w;
   for (i = n - 1; i >= 0 && !flag; --i) {{
-    for (j = 0; j < {mx}; ++j) seed[j] = aX[(i + 1) * {mx} + j] + carry[j];
+    for (d = 0; d < {m}; ++d) {{
+      for (j = 0; j < {nx}; ++j)
+        seed[d * {nx} + j] = aX[(d * (n + 1) + i + 1) * {nx} + j] + carry[d * {nx} + j];
+      for (j = 0; j < {ny}; ++j) seed_y[d * {ny} + j] = aY[(d * n + i) * {ny} + j];
+    }}
     arg[0] = X + i * {nx};
     arg[1] = W + i * {nw};
     arg[2] = k;
@@ -267,7 +272,7 @@ CASADI_SYMBOL_EXPORT int {loop}(const casadi_real* X, const casadi_real* W,
     arg[4] = 0;
     arg[5] = 0;
     arg[6] = seed;
-    arg[7] = aY + i * {my};
+    arg[7] = seed_y;
     res[0] = carry;
     res[1] = 0;
     res[2] = ak;
@@ -345,8 +350,8 @@ class NativeAdjoint:
     """The reverse sweep of a ``NativeLoop``'s ``n`` steps for ``m`` seed directions.
 
     Call with C-contiguous float64 arrays: the states ``X`` ((n + 1) × nx), ``W``
-    (n × nw), ``k``, ``h`` (1), the seeds ``aX`` ((n + 1) × m × nx) and ``aY``
-    (n × m × ny), and the results ``carry`` (m × nx: in, the seed already carried onto
+    (n × nw), ``k``, ``h`` (1), the seeds ``aX`` (m × (n + 1) × nx) and ``aY``
+    (m × n × ny), and the results ``carry`` (m × nx: in, the seed already carried onto
     the last state, usually zeros; out, the derivative with respect to ``X[0]`` less its
     own seed) and ``gk`` (m × nk, summed into).
     """
@@ -375,7 +380,7 @@ def compile_adjoint_loop(step: ca.Function, m: int) -> NativeAdjoint | None:
         if compiler() is None:
             return None
         extra = _ADJOINT_LOOP_C.format(step=step.name(), rev=rev.name(), loop=name, m=m,
-                                       nx=nx, nw=nw, mx=m * nx, my=m * ny, mk=m * nk,
+                                       nx=nx, nw=nw, ny=ny, mx=m * nx, my=m * ny, mk=m * nk,
                                        **_work_sizes(rev))
         lib = _build_library(rev, name, key, extra)
     return NativeAdjoint(m, lib, _loaded(lib, name, 8))

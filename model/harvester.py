@@ -41,6 +41,7 @@ from .body import (  # noqa: F401  (re-exported: the model's public names)
     body_rotation,
     masses,
 )
+from .build_cache import cached_build
 from .coordinates import NZ, Layout
 from .crane import LINK_MASS_FRACTIONS, crane_and_head_elements, crane_points  # noqa: F401
 from .elements import MassPoint, collect, rate
@@ -92,6 +93,8 @@ class HarvesterModel:
     mass_points : casadi.Function
         ``(positions 3 x n, velocities 3 x n, masses 1 x n) = mass_points(x, u, p)`` of every
         declared mass point (slope frame, exact kinematics), named in ``mass_point_names``.
+    state_jacobian : casadi.Function
+        ``A = d rhs / dx (x, u_points, k)``, for the modes (``model.modes``).
 
     Every function but ``dynamics.rhs`` takes the link inputs ``u``.
     """
@@ -105,6 +108,7 @@ class HarvesterModel:
     mass_points: ca.Function
     mass_point_names: tuple[str, ...]
     topology: Topology = PAPER
+    state_jacobian: ca.Function | None = None
 
     @property
     def layout(self) -> Layout:
@@ -124,7 +128,12 @@ class HarvesterModel:
 @cache
 def build_model(topology: Topology = PAPER) -> HarvesterModel:
     """Declare every component, assemble the equations and the outputs (cached per
-    ``topology``: ``model.topology``; the paper's by default)."""
+    ``topology``: ``model.topology``; the paper's by default; built once and kept on disk:
+    ``model.build_cache``)."""
+    return cached_build("harvester-model", (topology,), lambda: _build_model(topology))
+
+
+def _build_model(topology: Topology) -> HarvesterModel:
     layout = topology.layout
     q, qd = ca.SX.sym("q", layout.nq), ca.SX.sym("qd", layout.nq)
     # Prescribed coordinates of the dynamics: the nominal (rigid-crane) positions of the
@@ -281,10 +290,14 @@ def build_model(topology: Topology = PAPER) -> HarvesterModel:
          on_links(ca.horzcat(*(rate(e.position, q, qd, theta, thetad) for e in points))),
          ca.horzcat(*(e.mass for e in points))],
         ["x", "u", "p"], ["position", "velocity", "mass"])
+    rhs = dynamics.rhs
+    xs, us, ks = (ca.SX.sym(n, rhs.sparsity_in(i)) for i, n in enumerate(("x", "u", "k")))
+    state_jacobian = ca.Function("A", [xs, us, ks], [ca.jacobian(rhs(xs, us, ks), xs)])
     return HarvesterModel(dynamics=dynamics, prescribed=prescribed, outputs=outputs,
                           output_names=tuple(signals), statics=statics, energy=energy,
                           mass_points=mass_points,
-                          mass_point_names=tuple(e.name for e in points), topology=topology)
+                          mass_point_names=tuple(e.name for e in points), topology=topology,
+                          state_jacobian=state_jacobian)
 
 
 def model_for(params: ParameterSet) -> HarvesterModel:

@@ -9,6 +9,7 @@ fixed, so one compiled library serves every horizon, step size and parameter set
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -55,13 +56,13 @@ class Integrator:
     """A compiled block of RK steps for one model, with the model's outputs per step.
 
     ``nu`` is the number of per-stage inputs the block takes (``w``) and ``nk`` the length
-    of its constant vector (the model's constants, then the drive's); ``adjoint`` is the
-    block's reverse-mode derivative with ``adjoint_directions`` seed directions, if built;
-    ``native`` the step's loop in C and ``native_adjoint`` its reverse sweep (``block``
-    and ``adjoint`` are then not compiled: they are the fallback without a C compiler).
+    of its constant vector (the model's constants, then the drive's); ``native`` is the
+    step's loop in C and ``native_adjoint`` its reverse sweep for ``adjoint_directions``
+    seed directions. Without a C compiler, ``block`` (CasADi's ``mapaccum`` of the step)
+    and ``adjoint`` (its reverse mode) do their work, made from the step when first asked
+    for (``vm_block`` and ``vm_adjoint``: those compiled as CasADi functions, if any).
     """
 
-    block: ca.Function
     step: ca.Function  # one step with its outputs: (x1, y1) = step(x0, W, k, h), SX
     nx: int
     nu: int
@@ -70,10 +71,35 @@ class Integrator:
     steps: int
     nodes: tuple[float, ...]
     compiled: bool
-    adjoint: ca.Function | None = None
     adjoint_directions: int = 0
     native: NativeLoop | None = None
     native_adjoint: NativeAdjoint | None = None
+    vm_block: ca.Function | None = None
+    vm_adjoint: ca.Function | None = None
+
+    @functools.cached_property
+    def block(self) -> ca.Function:
+        """``(X, Y) = block(x0, W, k, h)``: ``steps`` steps (``build_integrator``)."""
+        if self.vm_block is not None:
+            return self.vm_block
+        full, steps = self.step, self.steps
+        x0 = ca.MX.sym("x0", self.nx)
+        W = ca.MX.sym("W", full.sparsity_in(1).size1(), full.sparsity_in(1).size2() * steps)
+        k = ca.MX.sym("k", self.nk)
+        h = ca.MX.sym("h")
+        X, Y = full.mapaccum("steps", steps)(x0, W, ca.repmat(k, 1, steps),
+                                             ca.repmat(h, 1, steps))
+        name = full.name().removesuffix("_step")
+        return ca.Function(f"{name}{steps}", [x0, W, k, h], [X, Y], ["x0", "W", "k", "h"],
+                           ["X", "Y"])
+
+    @functools.cached_property
+    def adjoint(self) -> ca.Function | None:
+        """The block's reverse mode for ``adjoint_directions`` directions, if any."""
+        if self.vm_adjoint is not None:
+            return self.vm_adjoint
+        m = self.adjoint_directions
+        return self.block.reverse(m) if m else None
 
 
 def build_integrator(dynamics: Dynamics, outputs: ca.Function, prescribed: ca.Function,
@@ -106,17 +132,8 @@ def build_integrator(dynamics: Dynamics, outputs: ca.Function, prescribed: ca.Fu
     x1 = step(xs, Up, ks[:nk], hs)
     y1 = outputs(x1, U[ns - 1], ks[:npar])  # the last node is the step's end (c = 1)
     full = ca.Function(f"{name}_step", [xs, Ws, ks, hs], [x1, y1], {"cse": True})
-    x0 = ca.MX.sym("x0", nx)
-    W = ca.MX.sym("W", nw, ns * steps)
-    k = ca.MX.sym("k", nk + nd)
-    h = ca.MX.sym("h")
-    X, Y = full.mapaccum("steps", steps)(x0, W, ca.repmat(k, 1, steps),
-                                         ca.repmat(h, 1, steps))
-    block = ca.Function(f"{name}{steps}", [x0, W, k, h], [X, Y], ["x0", "W", "k", "h"],
-                        ["X", "Y"])
-    adjoint = block.reverse(adjoint_directions) if adjoint_directions else None
-    integ = Integrator(block, full, nx, nw, nk + nd, ny, steps, tableau.nodes, False,
-                       adjoint, adjoint_directions)
+    integ = Integrator(full, nx, nw, nk + nd, ny, steps, tableau.nodes, False,
+                       adjoint_directions)
     return compile_integrator(integ) if compile else integ
 
 
@@ -131,7 +148,7 @@ def compile_integrator(integ: Integrator, step_key: str | None = None) -> Integr
                        native_adjoint=compile_adjoint_loop(integ.step, m) if m else None)
     block, compiled = compile_function(integ.block)
     adjoint = compile_function(integ.adjoint)[0] if integ.adjoint is not None else None
-    return replace(integ, block=block, adjoint=adjoint, compiled=compiled)
+    return replace(integ, vm_block=block, vm_adjoint=adjoint, compiled=compiled)
 
 
 def stage_times(integ: Integrator, h: float, n_steps: int) -> np.ndarray:
@@ -243,13 +260,10 @@ def integrate_adjoint(integ: Integrator, X: np.ndarray, inputs: Callable[[np.nda
         raise ValueError(f"seeds must be ({m}, {n + 1}, {integ.nx}) and ({m}, {n}, {integ.ny})")
     if integ.native_adjoint is not None:
         W = np.ascontiguousarray(stage_inputs(integ, inputs, h, n))
-        aXt = np.ascontiguousarray(aX.transpose(1, 0, 2))  # per step: m seeds side by side
-        aYt = np.ascontiguousarray(aY.transpose(1, 0, 2))
         carry = np.zeros((m, integ.nx))
         gk = np.zeros((m, integ.nk))
-        integ.native_adjoint(np.ascontiguousarray(X, dtype=float), W,
-                             np.ascontiguousarray(k, dtype=float), np.array([h]), aXt, aYt,
-                             carry, gk, n)
+        c = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731 (no copy if it is)
+        integ.native_adjoint(c(X), W, c(k), np.array([h]), c(aX), c(aY), carry, gk, n)
         return carry + aX[:, 0], gk
     nb = -(-n // B)
     aXp = np.zeros((m, nb * B + 1, integ.nx))

@@ -64,6 +64,8 @@ def rk4_step_bound(eigenvalues: np.ndarray) -> float:
 
 @cache
 def _jacobian_function(model: HarvesterModel) -> ca.Function:
+    if model.state_jacobian is not None:
+        return model.state_jacobian
     rhs = model.dynamics.rhs
     x = ca.SX.sym("x", rhs.sparsity_in(0).numel())
     u = ca.SX.sym("u", rhs.sparsity_in(1).numel())

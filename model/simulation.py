@@ -70,13 +70,14 @@ def compiled_integrator(compile: bool = True, topology: Topology = PAPER
     """The model of ``topology`` (``model.topology``; the paper's by default) and its
     compiled RK4 block (built once per process and topology, and kept on disk between
     processes: ``model.build_cache``)."""
-    def make() -> tuple[HarvesterModel, Integrator, str]:
-        model = build_model(topology)
+    model = build_model(topology)
+
+    def make() -> tuple[Integrator, str]:
         integ = build_integrator(model.dynamics, model.outputs, model.prescribed,
                                  compile=False)
-        return model, integ, structural_key(integ.step)
+        return integ, structural_key(integ.step)
 
-    model, integ, key = cached_build("harvester", (topology,), make)
+    integ, key = cached_build("rk4-block", (topology,), make)
     return model, compile_integrator(integ, key) if compile else integ
 
 

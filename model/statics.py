@@ -29,6 +29,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .build_cache import cached_build
 from .coordinates import INDEX, NZ
 from .harvester import HarvesterModel
 from .parameters import ParameterError, ParameterSet
@@ -295,10 +296,14 @@ class _Kit:
             ca.vertcat(self.q, ca.SX.zeros(nq + NZ)), self.u, ca.vertcat(self.p, self.rest))
         self.normal = ca.Function("normal", [self.q, self.rest, self.a], [self.normal_s])
         self._made: dict[tuple, Any] = {}
+        self._topology = model.topology
 
     def _once(self, key: tuple, make: Callable[[], Any]) -> Any:
+        """``make()`` once per process, and kept on disk (``model.build_cache``): the
+        Jacobians cost more than the solves."""
         if key not in self._made:
-            self._made[key] = make()
+            self._made[key] = cached_build(
+                "statics", (self._topology, self.n_p, self.n_u, *map(_plain, key)), make)
         return self._made[key]
 
     def slip_expr(self, slipping: np.ndarray, airborne: np.ndarray, along_x: bool = False
@@ -390,6 +395,13 @@ class _Kit:
             return _System(v, self.a, ca.vertcat(*[f[i] for i in ROPE_OWN],
                                                  tension - self.s_r0))
         return self._once(("rope",), make)
+
+
+def _plain(v: Any) -> Any:
+    """A key's part with a ``repr`` that does not depend on numpy's types."""
+    if isinstance(v, tuple):
+        return tuple(bool(b) for b in v)
+    return bool(v) if isinstance(v, (bool, np.bool_)) else v
 
 
 class _System:

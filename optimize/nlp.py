@@ -15,8 +15,14 @@ limited-memory Hessian, from two starts; the answer is the best point any simula
 
 from __future__ import annotations
 
+import multiprocessing
+import os
+import pickle
+import signal
+import threading
 import time
 from dataclasses import dataclass, field
+from queue import Empty
 from typing import Any
 
 import casadi as ca
@@ -246,19 +252,33 @@ def end_pose_wheel_loads(site: Site, ev: Evaluator) -> np.ndarray:
     return static_wheel_loads(ev.model, ev.params, u) / 1e3
 
 
-def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
-                  progress: Any = None) -> Optimum:
-    """Solve the NLP for ``site`` (see module docstring).
+@dataclass
+class _Problem:
+    """What both starts share: the evaluator, the decision layout, the constraints' bounds
+    and scales, and the baseline's figures (``_problem``)."""
 
-    ``progress(n, measures)`` is called after each new simulation. Raises
-    ``InfeasibleSiteError`` when statics alone rule the requirements out.
-    """
+    site: Site
+    mode: str
+    ev: Evaluator
+    lay: Layout
+    need: float
+    end_loads: np.ndarray
+    base_run: Run
+    sin_stem: float
+    limit: float
+    lbg: np.ndarray
+    ubg: np.ndarray
+    scale: np.ndarray
+    g_names: list[str]
+    z: ca.MX
+    extra_g: list
+
+
+def _problem(site: Site, mode: str) -> _Problem:
     req = site.requirements
-    t_start = time.perf_counter()
     ev = site_evaluator(site)
     need, end_loads = check_statics(site, ev)
     lay = layout(site, mode)
-    counter = {"simulations": 0, "gradients": 0}
     base_run = ev.run(lay.fixed)
     sin_stem = _max_sin_to_stem(ev, base_run)
     limit, _ = peak_limit_kN(site, sin_stem)
@@ -275,11 +295,32 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
     scale = np.array([limit, req.slide_tolerance_mm, wheel_mean,
                       *np.maximum(1.0, np.abs(np.where(np.isfinite(extra_hi), extra_hi,
                                                        extra_lo)))])
-    incumbent = _Incumbent(ca.Function("analytic", [z], [ca.vertcat(*extra_g)]), lbg, ubg,
-                           scale)
-    sim = SimulationCallback(ev, lay, counter, progress, incumbent)
-    y = sim(z)
-    g = ca.vertcat(y[0], y[1], y[2], *extra_g)
+    return _Problem(site, mode, ev, lay, need, end_loads, base_run, sin_stem, limit, lbg,
+                    ubg, scale, g_names, z, extra_g)
+
+
+@dataclass
+class _StartResult:
+    """One start's outcome: the best point its simulations saw, IPOPT's report."""
+
+    best: tuple[tuple, np.ndarray, np.ndarray] | None
+    statuses: list[str]
+    iterations: int
+    simulations: int
+    gradients: int
+
+
+def _solve_start(pb: _Problem, which: int, max_iter: int, progress: Any = None
+                 ) -> _StartResult:
+    """Start ``which`` (0: the baseline; 1: the gentle start at the screened pre-tension)
+    solved by IPOPT up to ``max_iter`` iterations."""
+    lay = pb.lay
+    counter = {"simulations": 0, "gradients": 0}
+    incumbent = _Incumbent(ca.Function("analytic", [pb.z], [ca.vertcat(*pb.extra_g)]),
+                           pb.lbg, pb.ubg, pb.scale)
+    sim = SimulationCallback(pb.ev, lay, counter, progress, incumbent)
+    y = sim(pb.z)
+    g = ca.vertcat(y[0], y[1], y[2], *pb.extra_g)
     opts = {
         "ipopt.hessian_approximation": "limited-memory",
         "ipopt.max_iter": max_iter,
@@ -291,52 +332,163 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
         "print_time": False,
         "error_on_fail": False,
     }
-    lowest_peak = ca.nlpsol("anchorsim", "ipopt", {"x": z, "f": y[0], "g": g}, opts)
-    iterations = 0
-    statuses: list[str] = []
+    solver = ca.nlpsol("anchorsim", "ipopt", {"x": pb.z, "f": y[0], "g": g}, opts)
+    x0 = lay.start if which == 0 else screened_start(pb.site, lay, sim, incumbent,
+                                                     (pb.need, pb.limit))
+    solver(x0=x0, lbx=lay.lower, ubx=lay.upper, lbg=pb.lbg, ubg=pb.ubg)
+    if sim.interrupted:  # Ctrl-C inside IPOPT: stop here, not after the next start
+        raise KeyboardInterrupt
+    stats = solver.stats()
+    return _StartResult(incumbent.best, [str(stats["return_status"])],
+                        int(stats["iter_count"]), counter["simulations"],
+                        counter["gradients"])
 
-    def solve(solver: ca.Function, x0: np.ndarray) -> None:
-        nonlocal iterations
-        solver(x0=x0, lbx=lay.lower, ubx=lay.upper, lbg=lbg, ubg=ubg)
-        if sim.interrupted:  # Ctrl-C inside IPOPT: stop here, not after the next start
-            raise KeyboardInterrupt
-        stats = solver.stats()
-        iterations += int(stats["iter_count"])
-        statuses.append(str(stats["return_status"]))
 
+def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
+                  progress: Any = None, workers: int = 1) -> Optimum:
+    """Solve the NLP for ``site`` (see module docstring).
+
+    ``progress(n, measures)`` is called after each new simulation (``n`` counts both
+    starts'). ``workers`` = 2 solves the second start in a second process (``spawn``:
+    a script calling this needs the ``if __name__ == "__main__":`` guard) while this one
+    solves the first; the answer is the one the starts in turn give. Raises
+    ``InfeasibleSiteError`` when statics alone rule the requirements out.
+    """
+    t_start = time.perf_counter()
+    pb = _problem(site, mode)
+    lay = pb.lay
     # Multi-start (the problem is not convex): the baseline, and for timing a gentle start
     # spreading every move over the cycle at the screened pre-tension that violates least.
     # The answer is the best point any simulation saw (feasible first, then the lowest
-    # peak). (A feasibility-only IPOPT phase from the least violating point was tried on
-    # the paper-fit baseline: 30 more iterations, no better point.)
-    starts = [lay.start]
-    if lay.free_timing:
-        starts.append(screened_start(site, lay, sim, incumbent, (need, limit)))
-    for x0 in starts:
-        solve(lowest_peak, x0)
-    (infeasible, *_), z_opt, gv = incumbent.best
+    # peak; between equals the first start's). (A feasibility-only IPOPT phase from the
+    # least violating point was tried on the paper-fit baseline: 30 more iterations, no
+    # better point.)
+    n_starts = 2 if lay.free_timing else 1
+    if n_starts == 2 and workers >= 2:
+        results = _parallel_starts(pb, max_iter, progress)
+    else:
+        results, done = [], 0
+
+        def counted(n: int, measures: dict) -> None:
+            if progress is not None:
+                progress(done + n, measures)
+
+        for which in range(n_starts):
+            results.append(_solve_start(pb, which, max_iter, counted))
+            done += results[-1].simulations
+    best = None
+    for r in results:
+        if r.best is not None and (best is None or r.best[0] < best[0]):
+            best = r.best
+    assert best is not None
+    (infeasible, *_), z_opt, gv = best
     feasible = not infeasible
     cand = candidate(lay, z_opt)
-    run = sim.run(z_opt)
-    active = [n for n, v, lo_, hi_ in zip(g_names, gv, lbg, ubg, strict=True)
+    run = pb.ev.run(cand)
+    active = [n for n, v, lo_, hi_ in zip(pb.g_names, gv, pb.lbg, pb.ubg, strict=True)
               if abs(v - lo_) < 1e-3 * max(1, abs(lo_)) or abs(v - hi_) < 1e-3 * max(1, abs(hi_))]
     span = lay.upper - lay.lower
     active += [f"{n} at its {'lower' if abs(v - lo_) <= abs(v - hi_) else 'upper'} bound"
                for n, v, lo_, hi_, s in zip(lay.names, z_opt, lay.lower, lay.upper, span,
                                             strict=True)
                if min(abs(v - lo_), abs(v - hi_)) < 1e-4 * s]
+    statuses = [st for r in results for st in r.statuses]
     return Optimum(
-        candidate=cand, measures=run.measures, baseline_measures=base_run.measures,
+        candidate=cand, measures=run.measures, baseline_measures=pb.base_run.measures,
         success=feasible, status=", ".join(statuses),
         converged=any(st in CONVERGED for st in statuses),
-        iterations=iterations, wall_time_s=time.perf_counter() - t_start,
-        simulations=counter["simulations"], gradients=counter["gradients"], active=active,
-        peak_limit_kN=limit, plan=export_plan(site, cand),
+        iterations=sum(r.iterations for r in results),
+        wall_time_s=time.perf_counter() - t_start,
+        simulations=sum(r.simulations for r in results),
+        gradients=sum(r.gradients for r in results), active=active,
+        peak_limit_kN=pb.limit, plan=export_plan(site, cand),
         baseline_plan=export_plan(site, lay.fixed), mode=mode, z=z_opt,
-        names=lay.names, extra={"feasible": feasible, "sin_to_stem_max": sin_stem,
-                                "starts": len(starts),
-                                "end_pose_min_wheel_load_kN": float(end_loads.min())},
+        names=lay.names, extra={"feasible": feasible, "sin_to_stem_max": pb.sin_stem,
+                                "starts": n_starts, "parallel_starts": n_starts == 2
+                                and workers >= 2,
+                                "end_pose_min_wheel_load_kN": float(pb.end_loads.min())},
     )
+
+
+def _child_start(site: Site, mode: str, max_iter: int, queue: Any, parent_pid: int) -> None:
+    """The second start, in its own process (``_parallel_starts``): its progress and its
+    result (or its exception) go back through ``queue``. A terminal's Ctrl-C is the
+    parent's to handle (it ends this process); this process ends with its parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+    try:
+        pb = _problem(site, mode)
+        result = _solve_start(pb, 1, max_iter,
+                              lambda n, measures: queue.put(("progress", n, measures)))
+        queue.put(("result", result))
+    except BaseException as exc:
+        try:
+            pickle.dumps(exc)
+        except Exception:
+            exc = RuntimeError(f"{type(exc).__name__}: {exc}")
+        queue.put(("error", exc))
+
+
+def _parallel_starts(pb: _Problem, max_iter: int, progress: Any) -> list[_StartResult]:
+    """The first start here, the second in a spawned process at the same time."""
+    ctx = multiprocessing.get_context("spawn")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_child_start, name="anchorsim-second-start", daemon=True,
+                       args=(pb.site, pb.mode, max_iter, queue, os.getpid()))
+    proc.start()
+    count = {"own": 0, "child": 0}
+    ended: list[tuple] = []
+
+    def handle(msg: tuple) -> None:
+        if msg[0] == "progress":
+            count["child"] = msg[1]
+            if progress is not None:
+                progress(count["own"] + count["child"], msg[2])
+        else:
+            ended.append(msg)
+
+    def drain() -> None:
+        while True:
+            try:
+                handle(queue.get_nowait())
+            except Empty:
+                return
+
+    def own(n: int, measures: dict) -> None:
+        drain()  # the other start's news first: each report counts one simulation more
+        count["own"] = n
+        if progress is not None:
+            progress(count["own"] + count["child"], measures)
+
+    try:
+        first = _solve_start(pb, 0, max_iter, own)
+        while not ended:
+            try:
+                handle(queue.get(timeout=0.2))
+            except Empty:
+                if not proc.is_alive():
+                    drain()
+                    if not ended:
+                        raise RuntimeError("the optimiser's second start ended without a "
+                                           f"result (exit code {proc.exitcode})") from None
+    finally:
+        if proc.is_alive():
+            proc.terminate()
+            proc.join(2)
+            if proc.is_alive():
+                proc.kill()
+        proc.join()
+        queue.close()
+    kind, payload = ended[0]
+    if kind == "error":
+        raise payload
+    return [first, payload]
 
 
 def _max_sin_to_stem(ev: Evaluator, run: Run) -> float:

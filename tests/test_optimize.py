@@ -333,6 +333,29 @@ def test_timing_optimum_lowers_the_peak_and_keeps_the_machine_limits(tmp_path):
 
 
 @pytest.mark.slow
+def test_two_starts_side_by_side_give_the_serial_answer(tmp_path):
+    """``workers=2`` solves the second start in a spawned process at the same time as the
+    first: the same best point, figures, counts and statuses as one start after the other,
+    and every simulation of both reported once, counted over both."""
+    from anchorsim.optimize import optimize_site
+
+    site_file = tmp_path / "site.toml"
+    site_file.write_text(SMALL_TASK)
+    site = load_site(site_file)
+    serial = optimize_site(site, "both", max_iter=2)
+    seen = []
+    parallel = optimize_site(site, "both", max_iter=2, workers=2,
+                             progress=lambda n, m: seen.append(n))
+    assert parallel.extra["parallel_starts"] and not serial.extra["parallel_starts"]
+    np.testing.assert_allclose(parallel.z, serial.z, rtol=1e-9)
+    for k, v in serial.measures.items():
+        assert parallel.measures[k] == pytest.approx(v, rel=1e-9, abs=1e-9), k
+    assert ((parallel.simulations, parallel.gradients, parallel.iterations, parallel.status)
+            == (serial.simulations, serial.gradients, serial.iterations, serial.status))
+    assert seen == list(range(1, parallel.simulations + 1))
+
+
+@pytest.mark.slow
 def test_an_unreachable_requirement_is_diagnosed_not_claimed(tmp_path, capsys):
     """A slide tolerance far below what the machine's elastic settling allows: exit 3, the
     diagnosis names the slide, and the best plan found is still written for inspection."""

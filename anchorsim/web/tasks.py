@@ -161,7 +161,8 @@ def _optimize(folder: Path, inputs: dict, echo, progress) -> dict[str, Any]:
 
     site = load_site(folder / "config.toml")
     try:
-        run_optimization(site, "both", folder / "result", echo=echo, observer=progress)
+        run_optimization(site, "both", folder / "result", echo=echo, observer=progress,
+                         workers=None)  # the two starts on the machine's cores
     except UnsafeResultError:
         pass  # infeasible: optimum.json says why
     return for_optimum(read_json(folder / "result" / "optimum.json")).as_dict()
