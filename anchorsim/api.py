@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -129,17 +130,17 @@ def sweep(axes: dict[str, str | float], config: str | Path | Mapping | Parameter
 
 
 def optimize(site: str | Path | None = None, config: str | None = None, *,
-             mode: str = "both", max_iter: int = 30, workers: int = 1):
+             mode: str = "both", max_iter: int = 30, workers: int | None = None):
     """Pre-tension and link timing with the lowest peak rope tension within the margins.
 
     ``site`` is a site file (default: the paper's baseline site built on ``config``, or
     ``config`` itself when it is a file: a config file is a site file);
     ``mode`` is ``"both"``, ``"pretension"`` or ``"timing"``. Returns an
     ``OptimizationResult`` (``.record`` as in optimum.json, ``.plan`` to export,
-    ``.feasible``, ``.plot()``). ``workers=2`` solves the two starts at the same time
-    (the second in a spawned process: a script needs the ``if __name__ == "__main__":``
-    guard). Raises ``optimize.InfeasibleSiteError`` with a diagnosis when statics alone
-    rule the requirements out.
+    ``.feasible``, ``.plot()``). The two starts run side by side in two processes
+    (``workers``: default one per core, at most 2 used; 1: one after the other). Raises
+    ``optimize.InfeasibleSiteError`` with a diagnosis when statics alone rule the
+    requirements out.
     """
     from anchorsim.optimize import load_site
 
@@ -152,7 +153,7 @@ def optimize(site: str | Path | None = None, config: str | None = None, *,
     if site is None and (is_config_file(config) or isinstance(config, Mapping)):
         site, config = config, None  # one language: a config file is a site file
     return optimize_and_check(load_site(site, base=config), mode, max_iter=max_iter,
-                              workers=workers)
+                              workers=workers or os.cpu_count() or 1)
 
 
 def run_figures(stats: RunStatistics) -> dict[str, Any]:

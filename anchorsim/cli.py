@@ -653,7 +653,9 @@ def envelope(config: str | None, plan_name: str, slopes: str,
               "(optimum.json risk, risk.csv, risk.json).")
 @click.option("--risk-seed", "risk_seed", type=click.IntRange(min=0), default=None,
               help="Seed of --risk-samples' draws (default 0).")
-@WORKERS_OPTION
+@click.option("--workers", type=click.IntRange(min=1), default=None, metavar="N",
+              help="Processes for the two starts (at most 2 used: side by side) and "
+                   "--risk-samples' Dask workers (default: one per core; 1 = serial).")
 @requirement_options
 def optimize(site_file: Path | None, config: str | None, pretension_only: bool,
              timing_only: bool, max_iter: int, out_dir: Path | None, no_plots: bool,

@@ -6,7 +6,9 @@ simulations and gradient sweeps, the peak rope tension before and after, and whe
 requirements were met; the time the paper set takes to be diagnosed infeasible; and, as
 the reference measured in the same run, one simulation and one gradient sweep of the
 optimiser (so the wall time reads as a number of simulations), and the peak memory.
-Target: under 2 minutes. Run: ``.venv/bin/python benchmarks/optimize.py [MAX_ITER]``.
+Both modes, and the timing's two starts one after the other and side by side (2 workers).
+Target (issue 21): 30 s, converged. Run: ``.venv/bin/python benchmarks/optimize.py
+[MAX_ITER]``.
 """
 
 from __future__ import annotations
@@ -54,9 +56,17 @@ def main() -> None:
           f"{site.cycle_time:g} s cycle + {site.settle_time:g} s settling, at 0.5 ms), one "
           f"gradient sweep of all three measures {t_grad:.3f} s = {t_grad / t_sim:.1f} "
           "simulations")
-    for mode in ("pretension", "both"):
-        opt = optimize_site(site, mode, max_iter=max_iter)
+    runs = {}
+    for mode, workers in (("pretension", 1), ("both", 1), ("both", 2)):
+        opt = runs[mode, workers] = optimize_site(site, mode, max_iter=max_iter,
+                                                  workers=workers)
         m, b = opt.measures, opt.baseline_measures
+        spent = opt.simulations * t_sim + opt.gradients * t_grad
+        print(f"paper-fit, {mode}, {workers} worker(s): {opt.wall_time_s:.1f} s wall = "
+              f"{opt.wall_time_s / t_sim:.0f} simulations' time; simulations and sweeps "
+              f"account for {spent:.1f} s of work ({opt.simulations} x {t_sim:.3f} + "
+              f"{opt.gradients} x {t_grad:.3f}; the rest, statics, IPOPT and Python: "
+              f"{max(workers * opt.wall_time_s - spent, 0):.1f} s of {workers} core(s))")
         print(f"paper-fit, {mode}: {opt.wall_time_s:.1f} s = {opt.wall_time_s / t_sim:.0f} "
               f"simulations, {opt.iterations} iterations ({opt.status}), {opt.simulations} "
               f"simulations, {opt.gradients} gradient sweeps; peak "
@@ -65,6 +75,12 @@ def main() -> None:
               f"smallest wheel load {b['true_min_wheel_load_kN']:.1f} -> "
               f"{m['true_min_wheel_load_kN']:.1f} kN; requirements met: "
               f"{opt.extra['feasible']}")
+    serial, parallel = runs["both", 1], runs["both", 2]
+    same = bool((serial.z == parallel.z).all())
+    gain = serial.wall_time_s / parallel.wall_time_s
+    print(f"the two starts side by side: {parallel.wall_time_s:.1f} s against "
+          f"{serial.wall_time_s:.1f} s one after the other ({gain:.2f}x); the same point: "
+          f"{same}")
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak memory of this process: {rss:.0f} MB")
 

@@ -252,7 +252,7 @@ def integrate_adjoint(integ: Integrator, X: np.ndarray, inputs: Callable[[np.nda
     recomputed from its stored start state inside the adjoint (two-level checkpointing).
     Returns ``(m, nx)`` and ``(m, nk)``.
     """
-    if integ.adjoint is None:
+    if not integ.adjoint_directions:
         raise ValueError("this integrator was built without an adjoint")
     B, m = integ.steps, integ.adjoint_directions
     n = X.shape[0] - 1

@@ -139,16 +139,22 @@ class Run:
     measures: dict[str, float]
 
 
-# Copies of a step's states and outputs the optimiser holds at once: a run's, the seeds of
-# its three measures (and their stacked and padded copies in the adjoint) and the best run
-# of the other start [x 8 bytes]. Measured: a run and its gradients peak at 10.2 copies
-# (tracemalloc, tests/test_hostile_round2.py).
-EVALUATOR_ARRAYS = 13
+# Copies of a step's states and outputs one start's process holds at once: a run's and the
+# seeds of its three measures, read in place by the adjoint's C loop [x 8 bytes].
+# Measured: a run and its gradients peak at 4.2 copies (tracemalloc,
+# tests/test_hostile_round2.py). Two starts side by side hold twice that
+# (``fits_twice``).
+EVALUATOR_ARRAYS = 5
 
 
 def evaluator_bytes(n_steps: int, integ: Integrator) -> int:
     """Memory the optimiser's runs over ``n_steps`` take [bytes] (``EVALUATOR_ARRAYS``)."""
     return int(n_steps) * (integ.nx + integ.ny) * 8 * EVALUATOR_ARRAYS
+
+
+def fits_twice(n_steps: int, integ: Integrator) -> bool:
+    """Whether two starts' processes fit in memory side by side."""
+    return 2 * evaluator_bytes(n_steps, integ) <= memory_budget_bytes(whole_machine=True)
 
 
 def check_memory(n_steps: int, integ: Integrator, dt: float) -> None:
@@ -228,9 +234,12 @@ class Evaluator:
         }
 
     # --- gradients
-    def seeds(self, run: Run, measure: str) -> tuple[np.ndarray, np.ndarray]:
-        """d(measure)/dX and d(measure)/dY (same shapes as run.X and run.Y)."""
-        aX, aY = np.zeros_like(run.X), np.zeros_like(run.Y)
+    def seeds(self, run: Run, measure: str, aX: np.ndarray | None = None,
+              aY: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """d(measure)/dX and d(measure)/dY (same shapes as run.X and run.Y), written into
+        ``aX`` and ``aY`` (zeros) when given."""
+        if aX is None or aY is None:
+            aX, aY = np.zeros_like(run.X), np.zeros_like(run.Y)
         if measure == "peak_kN":
             s = run.Y[:, self.i_tension] / 1e3
             aY[:, self.i_tension] = _softmax(s) / 1e3
@@ -249,11 +258,12 @@ class Evaluator:
                   with_pretension: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Gradients of every measure (rows in ``MEASURES`` order): (d/d pretension [per kN],
         shape (3,); d/d P, shape (3, nP)), from one adjoint sweep."""
-        seeds = [self.seeds(run, measure) for measure in self.MEASURES]
+        m = len(self.MEASURES)
+        aX, aY = np.zeros((m, *run.X.shape)), np.zeros((m, *run.Y.shape))
+        for i, measure in enumerate(self.MEASURES):
+            self.seeds(run, measure, aX[i], aY[i])
         gx0, gkP = integrate_adjoint(self.integ, run.X, self.horizon.stage,
-                                     np.concatenate([run.k, run.P]), self.dt,
-                                     np.stack([s[0] for s in seeds]),
-                                     np.stack([s[1] for s in seeds]))
+                                     np.concatenate([run.k, run.P]), self.dt, aX, aY)
         gk, gP = gkP[:, : run.k.size], gkP[:, run.k.size :]
         if not with_pretension:
             return np.zeros(len(self.MEASURES)), gP

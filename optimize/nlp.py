@@ -15,14 +15,15 @@ limited-memory Hessian, from two starts; the answer is the best point any simula
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import pickle
 import signal
+import subprocess
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
-from queue import Empty
+from queue import Empty, Queue
 from typing import Any
 
 import casadi as ca
@@ -35,7 +36,7 @@ from anchorsim.trajectories import LINK_BY_NAME, LINK_NAMES, LinkMotion, MotionP
 
 from .callback import SimulationCallback
 from .decision import Layout, candidate, gentle_start, layout, limits_from_phases
-from .evaluate import Candidate, Evaluator, Horizon, Run
+from .evaluate import Candidate, Evaluator, Horizon, Run, fits_twice
 from .profiles import trapezoid
 from .site import Site
 
@@ -349,9 +350,9 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
     """Solve the NLP for ``site`` (see module docstring).
 
     ``progress(n, measures)`` is called after each new simulation (``n`` counts both
-    starts'). ``workers`` = 2 solves the second start in a second process (``spawn``:
-    a script calling this needs the ``if __name__ == "__main__":`` guard) while this one
-    solves the first; the answer is the one the starts in turn give. Raises
+    starts'). ``workers`` = 2 solves the second start in a second process while this one
+    solves the first (when memory holds both); the answer is the one the starts in turn
+    give. Raises
     ``InfeasibleSiteError`` when statics alone rule the requirements out.
     """
     t_start = time.perf_counter()
@@ -364,7 +365,10 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
     # least violating point was tried on the paper-fit baseline: 30 more iterations, no
     # better point.)
     n_starts = 2 if lay.free_timing else 1
-    if n_starts == 2 and workers >= 2:
+    # Side by side when asked and when memory holds both (else one after the other: the
+    # same answer, later).
+    side_by_side = n_starts == 2 and workers >= 2 and fits_twice(pb.ev.n, pb.ev.integ)
+    if side_by_side:
         results = _parallel_starts(pb, max_iter, progress)
     else:
         results, done = [], 0
@@ -404,17 +408,22 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
         peak_limit_kN=pb.limit, plan=export_plan(site, cand),
         baseline_plan=export_plan(site, lay.fixed), mode=mode, z=z_opt,
         names=lay.names, extra={"feasible": feasible, "sin_to_stem_max": pb.sin_stem,
-                                "starts": n_starts, "parallel_starts": n_starts == 2
-                                and workers >= 2,
+                                "starts": n_starts, "parallel_starts": side_by_side,
                                 "end_pose_min_wheel_load_kN": float(pb.end_loads.min())},
     )
 
 
-def _child_start(site: Site, mode: str, max_iter: int, queue: Any, parent_pid: int) -> None:
-    """The second start, in its own process (``_parallel_starts``): its progress and its
-    result (or its exception) go back through ``queue``. A terminal's Ctrl-C is the
-    parent's to handle (it ends this process); this process ends with its parent."""
+def second_start_main() -> None:
+    """The second start, in its own process (``python -m anchorsim.optimize.second_start``,
+    from ``_parallel_starts``): its arguments are a pickle on stdin, its progress and its
+    result (or its exception) pickles on stdout. A terminal's Ctrl-C is the parent's to
+    handle (it ends this process); this process ends with its parent."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # Messages go to the parent through the original stdout; anything else that writes
+    # there (a library's print, at C level too) goes to stderr instead.
+    out = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)
+    site, mode, max_iter, parent_pid = pickle.load(sys.stdin.buffer)
 
     def watch() -> None:
         while os.getppid() == parent_pid:
@@ -422,73 +431,85 @@ def _child_start(site: Site, mode: str, max_iter: int, queue: Any, parent_pid: i
         os._exit(1)
 
     threading.Thread(target=watch, daemon=True).start()
+
+    def send(msg: tuple) -> None:
+        pickle.dump(msg, out, protocol=pickle.HIGHEST_PROTOCOL)
+        out.flush()
+
     try:
         pb = _problem(site, mode)
-        result = _solve_start(pb, 1, max_iter,
-                              lambda n, measures: queue.put(("progress", n, measures)))
-        queue.put(("result", result))
-    except BaseException as exc:
+        send(("result", _solve_start(pb, 1, max_iter,
+                                     lambda n, measures: send(("progress", n, measures)))))
+    except BaseException as exc:  # all of it goes to the parent
         try:
             pickle.dumps(exc)
         except Exception:
             exc = RuntimeError(f"{type(exc).__name__}: {exc}")
-        queue.put(("error", exc))
+        send(("error", exc))
 
 
 def _parallel_starts(pb: _Problem, max_iter: int, progress: Any) -> list[_StartResult]:
-    """The first start here, the second in a spawned process at the same time."""
-    ctx = multiprocessing.get_context("spawn")
-    queue = ctx.Queue()
-    proc = ctx.Process(target=_child_start, name="anchorsim-second-start", daemon=True,
-                       args=(pb.site, pb.mode, max_iter, queue, os.getpid()))
-    proc.start()
-    count = {"own": 0, "child": 0}
-    ended: list[tuple] = []
+    """The first start here, the second in a child process at the same time (a new
+    interpreter, not ``multiprocessing``: it works from daemonic processes, such as the
+    web page's jobs, and from scripts without a ``__main__`` guard)."""
+    proc = subprocess.Popen([sys.executable, "-m", "anchorsim.optimize.second_start"],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    messages: Queue = Queue()
 
-    def handle(msg: tuple) -> None:
-        if msg[0] == "progress":
-            count["child"] = msg[1]
-            if progress is not None:
-                progress(count["own"] + count["child"], msg[2])
-        else:
-            ended.append(msg)
-
-    def drain() -> None:
-        while True:
-            try:
-                handle(queue.get_nowait())
-            except Empty:
-                return
-
-    def own(n: int, measures: dict) -> None:
-        drain()  # the other start's news first: each report counts one simulation more
-        count["own"] = n
-        if progress is not None:
-            progress(count["own"] + count["child"], measures)
+    def read() -> None:
+        try:
+            while True:
+                messages.put(pickle.load(proc.stdout))
+        except (EOFError, OSError, pickle.UnpicklingError):
+            messages.put(("gone",))
 
     try:
+        pickle.dump((pb.site, pb.mode, max_iter, os.getpid()), proc.stdin)
+        proc.stdin.close()
+        threading.Thread(target=read, daemon=True).start()
+        count = {"own": 0, "child": 0}
+        ended: list[tuple] = []
+
+        def handle(msg: tuple) -> None:
+            if msg[0] == "progress":
+                count["child"] = msg[1]
+                if progress is not None:
+                    progress(count["own"] + count["child"], msg[2])
+            else:
+                ended.append(msg)
+
+        def drain() -> None:
+            while not ended:
+                try:
+                    handle(messages.get_nowait())
+                except Empty:
+                    return
+
+        def own(n: int, measures: dict) -> None:
+            drain()  # the other start's news first: each report counts one simulation more
+            count["own"] = n
+            if progress is not None:
+                progress(count["own"] + count["child"], measures)
+
         first = _solve_start(pb, 0, max_iter, own)
         while not ended:
-            try:
-                handle(queue.get(timeout=0.2))
-            except Empty:
-                if not proc.is_alive():
-                    drain()
-                    if not ended:
-                        raise RuntimeError("the optimiser's second start ended without a "
-                                           f"result (exit code {proc.exitcode})") from None
+            handle(messages.get())
     finally:
-        if proc.is_alive():
+        if proc.poll() is None:
             proc.terminate()
-            proc.join(2)
-            if proc.is_alive():
+            try:
+                proc.wait(2)
+            except subprocess.TimeoutExpired:
                 proc.kill()
-        proc.join()
-        queue.close()
-    kind, payload = ended[0]
+                proc.wait()
+        proc.stdout.close()
+    kind, *payload = ended[0]
+    if kind == "gone":
+        raise RuntimeError("the optimiser's second start ended without a result (exit "
+                           f"code {proc.returncode})")
     if kind == "error":
-        raise payload
-    return [first, payload]
+        raise payload[0]
+    return [first, payload[0]]
 
 
 def _max_sin_to_stem(ev: Evaluator, run: Run) -> float:

@@ -85,17 +85,27 @@ def test_inline_fmax_and_fmin_keep_the_c99_rule(tmp_path, monkeypatch):
 
 
 def test_the_compiled_kinetic_energy_is_the_models():
+    """Near the paper's parked state, each column's energy as the model's own function
+    gives it (finite: a NaN everywhere would pass a comparison of NaNs)."""
+    from anchorsim.model.parameters import load_parameters
     from anchorsim.model.rest import kinetic_energies
-    from anchorsim.model.simulation import compiled_integrator
+    from anchorsim.model.simulation import compiled_integrator, parked_inputs
+    from anchorsim.model.statics import initial_state
+    from anchorsim.trajectories import load_plan
 
     model, integ = compiled_integrator()
+    u = parked_inputs(load_plan("paper"))
+    init = initial_state(model, load_parameters("paper"), u)
     rng = np.random.default_rng(1)
-    nx = integ.nx
-    x = rng.normal(scale=0.05, size=(nx, 7))
-    u = rng.normal(size=model.energy.sparsity_in(1).numel())
-    p = np.abs(rng.normal(size=model.energy.sparsity_in(2).numel())) + 1.0
-    want = [float(model.energy(x[:, i], u, p)[0]) for i in range(7)]
-    np.testing.assert_allclose(kinetic_energies(model.energy, x, u, p), want, rtol=1e-12)
+    x = init.x0[:, None] + rng.normal(scale=0.05, size=(integ.nx, 7))
+    got = kinetic_energies(model.energy, x, u, init.p)
+    want = [float(model.energy(x[:, i], u, init.p)[0]) for i in range(7)]
+    assert np.isfinite(want).all() and min(want) > 0
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+    # a strided view of states, as the rest probe passes them
+    rows = np.ascontiguousarray(x.T)[::-2]
+    np.testing.assert_allclose(kinetic_energies(model.energy, rows.T, u, init.p),
+                               np.array(want)[::-2], rtol=1e-12)
 
 
 @pytest.fixture

@@ -139,6 +139,19 @@ def test_cancel_stops_an_optimisation_within_two_seconds_and_leaves_no_result(cl
     folder = client.app.state.store.folder(job)
     assert not (folder / "result").exists()
     assert not [p for p in folder.rglob(".anchorsim-*")]
+    # the second start's own process (the optimiser's two starts side by side) ends too
+    deadline = time.time() + 3.0
+    while _second_starts() and time.time() < deadline:
+        time.sleep(0.1)
+    assert not _second_starts()
+
+
+def _second_starts() -> list[str]:
+    import subprocess
+
+    r = subprocess.run(["pgrep", "-f", "anchorsim.optimize.second_start"],
+                       capture_output=True, text=True)
+    return r.stdout.split()
 
 
 @pytest.mark.slow
