@@ -9,6 +9,7 @@ import shutil
 import casadi as ca
 import numpy as np
 import pytest
+from test_cache_security import fresh_cache  # noqa: F401  (a fixture)
 from test_integrate import D, H, N, P, driven_spring, sine_drive
 
 from anchorsim.model import build_cache, compiled
@@ -108,15 +109,6 @@ def test_the_compiled_kinetic_energy_is_the_models():
                                np.array(want)[::-2], rtol=1e-12)
 
 
-@pytest.fixture
-def fresh_cache(tmp_path, monkeypatch):
-    cache = tmp_path / "cache"
-    monkeypatch.setenv("ANCHORSIM_CACHE", str(cache))
-    compiled._private_cache.cache_clear()
-    yield cache
-    compiled._private_cache.cache_clear()
-
-
 def _counted():
     calls = []
 
@@ -128,7 +120,7 @@ def _counted():
     return calls, make
 
 
-def test_a_build_is_read_back_and_only_the_same_build(fresh_cache):
+def test_a_build_is_read_back_and_only_the_same_build(fresh_cache):  # noqa: F811
     calls, make = _counted()
     first = build_cache.cached_build("probe", (1,), make)
     again = build_cache.cached_build("probe", (1,), make)
@@ -140,7 +132,7 @@ def test_a_build_is_read_back_and_only_the_same_build(fresh_cache):
         ("anchorsim.model", "anchorsim.optimize"), 1)
 
 
-def test_a_damaged_or_unsafe_build_file_is_not_read(fresh_cache, caplog):
+def test_a_damaged_or_unsafe_build_file_is_not_read(fresh_cache, caplog):  # noqa: F811
     _, make = _counted()
     build_cache.cached_build("probe", (1,), make)
     (path,) = fresh_cache.glob("probe_*.pickle")
