@@ -51,4 +51,4 @@ def __getattr__(name: str) -> object:
 
 
 def __dir__() -> list[str]:
-    return sorted([*globals(), *_API, "__version__"])
+    return sorted({*globals(), *_API, "__version__"})

@@ -4,7 +4,8 @@ Building the model from its declarations (Lagrange's equations, the RK4 step) co
 about 0.45 s in every new process; loading it back costs about 0.04 s. The file is
 named by a hash of everything the build depends on: the source of the ``model`` and
 ``trajectories`` packages (and ``optimize`` for the optimiser's), CasADi's and Python's
-versions, and the build's own arguments (the topology). A change to any of them builds
+versions, the compiler flags and processor (``compiled.build_signature``: a build holds
+its libraries' keys), and the build's own arguments (the topology). A change to any of them builds
 anew; nothing else is trusted to say the build is the same. The file is a pickle, i.e.
 code: it is read only from a folder that ``compiled.trusted`` accepts, as the compiled
 libraries are, and written atomically.
@@ -26,7 +27,7 @@ from typing import TypeVar
 
 import casadi as ca
 
-from .compiled import _usable_cache, trusted
+from .compiled import _usable_cache, build_signature, trusted
 
 log = logging.getLogger(__name__)
 
@@ -54,7 +55,8 @@ def source_hash(packages: tuple[str, ...] = MODEL_SOURCES) -> str:
 def build_key(packages: tuple[str, ...], *args: object) -> str:
     """The cache key of a build from ``packages`` with these (``repr``-stable) arguments."""
     h = hashlib.sha256()
-    for part in (FORMAT, source_hash(packages), ca.__version__, sys.version,
+    # build_signature: the pickles hold compiled libraries' keys, which name the processor
+    for part in (FORMAT, source_hash(packages), build_signature(), sys.version,
                  *map(repr, args)):
         h.update(part.encode())
         h.update(b"\0")

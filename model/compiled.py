@@ -32,13 +32,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 log = logging.getLogger(__name__)
 
 CFLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fno-semantic-interposition", "-fPIC",
           "-shared")
-# What this module changes in CasADi's generated source (part of the cache key).
-SOURCE_EDITS = "inline fmax/fmin 1; native loop 1; adjoint loop 2"
 # C99's fmax/fmin: the larger (smaller) of two numbers, the number when one is NaN.
 _INLINE_MINMAX = {
     "return fmax(x, y);": "return x > y ? x : (y == y ? y : x);",
@@ -61,15 +60,25 @@ def compiler() -> str | None:
 
 
 def structural_key(fn: ca.Function) -> str:
-    """Hash of the function's structure, CasADi version and compiler flags."""
+    """Hash of the function's structure, CasADi version, compiler flags, this module's
+    edits and loops, and the processor (``build_signature``)."""
     h = hashlib.sha256()
     h.update(fn.serialize().encode())
-    h.update(ca.__version__.encode())
-    h.update(" ".join(CFLAGS).encode())
-    h.update(SOURCE_EDITS.encode())
-    # -march=native code runs only on the processor it was built for.
-    h.update(f"{platform.machine()} {_cpu_model()}".encode())
+    h.update(build_signature().encode())
     return h.hexdigest()[:20]
+
+
+@functools.cache
+def build_signature() -> str:
+    """What compiled code depends on beyond a function's structure: CasADi's version, the
+    compiler flags, the text of this module's source edits and C loops, and the processor
+    (``-march=native`` code runs only on the processor it was built for)."""
+    h = hashlib.sha256()
+    for part in (ca.__version__, " ".join(CFLAGS), repr(sorted(_INLINE_MINMAX.items())),
+                 _LOOP_C, _ADJOINT_LOOP_C, platform.machine(), _cpu_model()):
+        h.update(part.encode())
+        h.update(b"\0")
+    return h.hexdigest()
 
 
 def _cpu_model() -> str:
@@ -287,21 +296,37 @@ CASADI_SYMBOL_EXPORT int {loop}(const casadi_real* X, const casadi_real* W,
 """
 
 
-@dataclass(frozen=True)
+def _check(arrays: dict[str, tuple[np.ndarray, int]]) -> None:
+    """Each array C-contiguous float64 with at least its size: the C loops read and write
+    through bare pointers, without CasADi's checks."""
+    for name, (a, size) in arrays.items():
+        if not (isinstance(a, np.ndarray) and a.dtype == np.float64
+                and a.flags.c_contiguous and a.size >= size):
+            raise ValueError(f"native loop: {name} must be a C-contiguous float64 array of "
+                             f"at least {size} numbers")
+
+
+@dataclass(frozen=True, eq=False)
 class NativeLoop:
     """``n`` steps of a step function ``(x, w, k, h) -> (x1, y)`` in compiled C.
 
-    Call with C-contiguous float64 arrays: ``x0`` (nx), ``W`` (n × nw), ``k``, ``h`` (1),
-    and the results ``X`` (n × nx) and ``Y`` (n × ny), written in place.
+    Call with C-contiguous float64 arrays: ``x0`` (nx), ``W`` (n × nw), ``k`` (nk),
+    ``h`` (1), and the results ``X`` (n × nx) and ``Y`` (n × ny), written in place.
     """
 
     nx: int
     nw: int
+    nk: int
     ny: int
     path: Path
     _fn: ctypes._CFuncPtr
 
     def __call__(self, x0, W, k, h, X, Y, n: int) -> None:
+        _check({"x0": (x0, self.nx), "W": (W, n * self.nw), "h": (h, 1),
+                "X": (X, n * self.nx), "Y": (Y, n * self.ny)})
+        if k.size != self.nk:
+            raise ValueError(f"native loop: k has {k.size} numbers, not {self.nk}")
+        _check({"k": (k, self.nk)})
         if self._fn(x0.ctypes.data, W.ctypes.data, k.ctypes.data, h.ctypes.data,
                     X.ctypes.data, Y.ctypes.data, n):
             raise RuntimeError(f"the compiled step in {self.path} failed")
@@ -342,10 +367,11 @@ def compile_loop(step: ca.Function, key: str | None = None) -> NativeLoop | None
         extra = _LOOP_C.format(step=step.name(), loop=name, nx=nx, nw=nw, ny=ny,
                                **_work_sizes(step))
         lib = _build_library(step, name, key, extra)
-    return NativeLoop(nx, nw, ny, lib, _loaded(lib, name, 6))
+    nk = step.sparsity_in(2).numel()
+    return NativeLoop(nx, nw, nk, ny, lib, _loaded(lib, name, 6))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class NativeAdjoint:
     """The reverse sweep of a ``NativeLoop``'s ``n`` steps for ``m`` seed directions.
 
@@ -357,10 +383,21 @@ class NativeAdjoint:
     """
 
     m: int
+    nx: int
+    nw: int
+    nk: int
+    ny: int
     path: Path
     _fn: ctypes._CFuncPtr
 
     def __call__(self, X, W, k, h, aX, aY, carry, gk, n: int) -> None:
+        m = self.m
+        _check({"X": (X, (n + 1) * self.nx), "W": (W, n * self.nw), "h": (h, 1),
+                "aX": (aX, m * (n + 1) * self.nx), "aY": (aY, m * n * self.ny),
+                "carry": (carry, m * self.nx), "gk": (gk, m * self.nk)})
+        if k.size != self.nk or aX.size != m * (n + 1) * self.nx or aY.size != m * n * self.ny:
+            raise ValueError("native adjoint: k, aX or aY of the wrong size")
+        _check({"k": (k, self.nk)})
         if self._fn(X.ctypes.data, W.ctypes.data, k.ctypes.data, h.ctypes.data,
                     aX.ctypes.data, aY.ctypes.data, carry.ctypes.data, gk.ctypes.data, n):
             raise RuntimeError(f"the compiled adjoint in {self.path} failed")
@@ -383,4 +420,4 @@ def compile_adjoint_loop(step: ca.Function, m: int) -> NativeAdjoint | None:
                                        nx=nx, nw=nw, ny=ny, mx=m * nx, my=m * ny, mk=m * nk,
                                        **_work_sizes(rev))
         lib = _build_library(rev, name, key, extra)
-    return NativeAdjoint(m, lib, _loaded(lib, name, 8))
+    return NativeAdjoint(m, nx, nw, nk, ny, lib, _loaded(lib, name, 8))

@@ -248,8 +248,10 @@ def integrate_adjoint(integ: Integrator, X: np.ndarray, inputs: Callable[[np.nda
 
     ``X`` are the run's states (``(n + 1, nx)``); ``aX`` (``(m, n + 1, nx)``) and ``aY``
     (``(m, n, ny)``) the derivatives of ``m`` scalar functions of the states and outputs
-    (``m = integ.adjoint_directions``). Blocks are swept backwards from the end, each
-    recomputed from its stored start state inside the adjoint (two-level checkpointing).
+    (``m = integ.adjoint_directions``). With the native adjoint, the step's reverse mode
+    runs backwards over the stored states, each step recomputed from its start state;
+    without it, blocks are swept backwards from the end, each recomputed from its stored
+    start state inside CasADi's adjoint (two-level checkpointing).
     Returns ``(m, nx)`` and ``(m, nk)``.
     """
     if not integ.adjoint_directions:
@@ -259,7 +261,7 @@ def integrate_adjoint(integ: Integrator, X: np.ndarray, inputs: Callable[[np.nda
     if aX.shape != (m, n + 1, integ.nx) or aY.shape != (m, n, integ.ny):
         raise ValueError(f"seeds must be ({m}, {n + 1}, {integ.nx}) and ({m}, {n}, {integ.ny})")
     if integ.native_adjoint is not None:
-        W = np.ascontiguousarray(stage_inputs(integ, inputs, h, n))
+        W = np.ascontiguousarray(stage_inputs(integ, inputs, h, n), dtype=float)
         carry = np.zeros((m, integ.nx))
         gk = np.zeros((m, integ.nk))
         c = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731 (no copy if it is)

@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 from anchorsim.model.build_cache import MODEL_SOURCES, cached_build
-from anchorsim.model.compiled import structural_key
+from anchorsim.model.compiled import compiler, structural_key
 from anchorsim.model.harvester import INTERNAL_KEYS
 from anchorsim.model.integrate import (
     Drive,
@@ -142,14 +142,17 @@ class Run:
 # Copies of a step's states and outputs one start's process holds at once: a run's and the
 # seeds of its three measures, read in place by the adjoint's C loop [x 8 bytes].
 # Measured: a run and its gradients peak at 4.2 copies (tracemalloc,
-# tests/test_hostile_round2.py). Two starts side by side hold twice that
-# (``fits_twice``).
+# tests/test_hostile_round2.py). Without a C compiler the adjoint in CasADi's virtual
+# machine also stacks and pads the seeds: 10.2 copies measured. Two starts side by side
+# hold twice that (``fits_twice``).
 EVALUATOR_ARRAYS = 5
+EVALUATOR_ARRAYS_WITHOUT_COMPILER = 13
 
 
 def evaluator_bytes(n_steps: int, integ: Integrator) -> int:
     """Memory the optimiser's runs over ``n_steps`` take [bytes] (``EVALUATOR_ARRAYS``)."""
-    return int(n_steps) * (integ.nx + integ.ny) * 8 * EVALUATOR_ARRAYS
+    copies = EVALUATOR_ARRAYS if compiler() is not None else EVALUATOR_ARRAYS_WITHOUT_COMPILER
+    return int(n_steps) * (integ.nx + integ.ny) * 8 * copies
 
 
 def fits_twice(n_steps: int, integ: Integrator) -> bool:

@@ -15,6 +15,7 @@ limited-memory Hessian, from two starts; the answer is the best point any simula
 
 from __future__ import annotations
 
+import logging
 import os
 import pickle
 import signal
@@ -39,6 +40,8 @@ from .decision import Layout, candidate, gentle_start, layout, limits_from_phase
 from .evaluate import Candidate, Evaluator, Horizon, Run, fits_twice
 from .profiles import trapezoid
 from .site import Site
+
+log = logging.getLogger(__name__)
 
 
 class InfeasibleSiteError(RuntimeError):
@@ -451,7 +454,10 @@ def second_start_main() -> None:
 def _parallel_starts(pb: _Problem, max_iter: int, progress: Any) -> list[_StartResult]:
     """The first start here, the second in a child process at the same time (a new
     interpreter, not ``multiprocessing``: it works from daemonic processes, such as the
-    web page's jobs, and from scripts without a ``__main__`` guard)."""
+    web page's jobs, and from scripts without a ``__main__`` guard). A child that cannot
+    start or dies without a result (killed, crashed, an interpreter that cannot import
+    anchorsim) costs time, not the answer: the second start then runs here, after the
+    first, with a warning."""
     proc = subprocess.Popen([sys.executable, "-m", "anchorsim.optimize.second_start"],
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE)
     messages: Queue = Queue()
@@ -463,34 +469,37 @@ def _parallel_starts(pb: _Problem, max_iter: int, progress: Any) -> list[_StartR
         except (EOFError, OSError, pickle.UnpicklingError):
             messages.put(("gone",))
 
-    try:
-        pickle.dump((pb.site, pb.mode, max_iter, os.getpid()), proc.stdin)
-        proc.stdin.close()
-        threading.Thread(target=read, daemon=True).start()
-        count = {"own": 0, "child": 0}
-        ended: list[tuple] = []
+    count = {"own": 0, "child": 0}
+    ended: list[tuple] = []
 
-        def handle(msg: tuple) -> None:
-            if msg[0] == "progress":
-                count["child"] = msg[1]
-                if progress is not None:
-                    progress(count["own"] + count["child"], msg[2])
-            else:
-                ended.append(msg)
-
-        def drain() -> None:
-            while not ended:
-                try:
-                    handle(messages.get_nowait())
-                except Empty:
-                    return
-
-        def own(n: int, measures: dict) -> None:
-            drain()  # the other start's news first: each report counts one simulation more
-            count["own"] = n
+    def handle(msg: tuple) -> None:
+        if msg[0] == "progress":
+            count["child"] = msg[1]
             if progress is not None:
-                progress(count["own"] + count["child"], measures)
+                progress(count["own"] + count["child"], msg[2])
+        else:
+            ended.append(msg)
 
+    def drain() -> None:
+        while not ended:
+            try:
+                handle(messages.get_nowait())
+            except Empty:
+                return
+
+    def own(n: int, measures: dict) -> None:
+        drain()  # the other start's news first: each report counts one simulation more
+        count["own"] = n
+        if progress is not None:
+            progress(count["own"] + count["child"], measures)
+
+    try:
+        try:
+            pickle.dump((pb.site, pb.mode, max_iter, os.getpid()), proc.stdin)
+            proc.stdin.close()
+        except OSError:  # the child is gone already; its exit says why below
+            ended.append(("gone",))
+        threading.Thread(target=read, daemon=True).start()
         first = _solve_start(pb, 0, max_iter, own)
         while not ended:
             handle(messages.get())
@@ -504,11 +513,21 @@ def _parallel_starts(pb: _Problem, max_iter: int, progress: Any) -> list[_StartR
                 proc.wait()
         proc.stdout.close()
     kind, *payload = ended[0]
-    if kind == "gone":
-        raise RuntimeError("the optimiser's second start ended without a result (exit "
-                           f"code {proc.returncode})")
     if kind == "error":
         raise payload[0]
+    if kind == "gone":
+        log.warning("the optimiser's second start ended in its own process without a "
+                    "result (exit code %s); solving it here, after the first",
+                    proc.returncode)
+        done = count["own"] + count["child"]
+
+        def counted(n: int, measures: dict) -> None:
+            if progress is not None:
+                progress(done + n, measures)
+
+        second = _solve_start(pb, 1, max_iter, counted)
+        second.simulations += count["child"]  # the lost process's simulations ran too
+        return [first, second]
     return [first, payload[0]]
 
 

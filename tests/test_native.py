@@ -46,6 +46,22 @@ def test_the_native_loop_gives_the_blocks_states_and_outputs(pair):
     np.testing.assert_allclose(Yn, Yv, rtol=1e-12, atol=1e-14)
 
 
+def test_the_native_loops_refuse_arrays_they_would_read_past(pair):
+    """The C loops take bare pointers: a constant vector one number short, or integer
+    arrays, are refused before they run (CasADi's own buffers check the same)."""
+    _, native, k = pair
+    x0 = np.array([0.01, -0.02])
+    with pytest.raises(ValueError, match="k has"):
+        integrate(native, x0, time_input, k[:-1], H, N)
+    X, _ = integrate(native, x0, time_input, k, H, N)
+    seeds = np.zeros((2, N + 1, 2)), np.zeros((2, N, 2))
+    with pytest.raises(ValueError, match="wrong size"):
+        integrate_adjoint(native, X, time_input, k[:-1], H, *seeds)
+    W = np.zeros((N, native.native.nw), dtype=np.int64)
+    with pytest.raises(ValueError, match="float64"):
+        native.native(x0, W, k, np.array([H]), np.empty((N, 2)), np.empty((N, 2)), N)
+
+
 def test_the_native_reverse_sweep_gives_the_adjoints_gradients(pair):
     """Seeds on every state and output, and on the first and last state alone."""
     vm, native, k = pair

@@ -333,10 +333,11 @@ def test_timing_optimum_lowers_the_peak_and_keeps_the_machine_limits(tmp_path):
 
 
 @pytest.mark.slow
-def test_two_starts_side_by_side_give_the_serial_answer(tmp_path):
-    """``workers=2`` solves the second start in a spawned process at the same time as the
+def test_two_starts_side_by_side_give_the_serial_answer(tmp_path, monkeypatch, caplog):
+    """``workers=2`` solves the second start in a child process at the same time as the
     first: the same best point, figures, counts and statuses as one start after the other,
-    and every simulation of both reported once, counted over both."""
+    and every simulation of both reported once, counted over both. A child that cannot
+    run (here: an interpreter that is not Python) costs time, not the answer."""
     from anchorsim.optimize import optimize_site
 
     site_file = tmp_path / "site.toml"
@@ -353,6 +354,16 @@ def test_two_starts_side_by_side_give_the_serial_answer(tmp_path):
     assert ((parallel.simulations, parallel.gradients, parallel.iterations, parallel.status)
             == (serial.simulations, serial.gradients, serial.iterations, serial.status))
     assert seen == list(range(1, parallel.simulations + 1))
+    import logging
+
+    from anchorsim.optimize import nlp
+
+    monkeypatch.setattr(nlp.sys, "executable", "/bin/false")
+    with caplog.at_level(logging.WARNING):
+        fallback = optimize_site(site, "both", max_iter=2, workers=2)
+    assert "solving it here" in caplog.text
+    np.testing.assert_allclose(fallback.z, serial.z, rtol=1e-9)
+    assert fallback.status == serial.status
 
 
 @pytest.mark.slow
