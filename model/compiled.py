@@ -224,11 +224,13 @@ def compile_function(fn: ca.Function) -> tuple[ca.Function, bool]:
 _LOOP_C = """
 #include <stdlib.h>
 /* anchorsim: n steps of {step} in a plain loop, each step's state and outputs written
-   straight into column i of X and Y (no copies); W advances {nw} numbers a step, k and h
-   are the same for every step. Returns the step's error code, 0 when all went well. */
+   straight into column i of X and Y (no copies); step i reads its {nw} inputs from
+   W + i * w_stride (w_stride < {nw}: steps share inputs, as RK4's last stage time is the
+   next step's first), k and h are the same for every step. Returns the step's error
+   code, 0 when all went well. */
 CASADI_SYMBOL_EXPORT int {loop}(const casadi_real* x0, const casadi_real* W,
     const casadi_real* k, const casadi_real* h, casadi_real* X, casadi_real* Y,
-    long long n) {{
+    long long n, long long w_stride) {{
   const casadi_real* arg[{sz_arg}];
   casadi_real* res[{sz_res}];
   casadi_int* iw = (casadi_int*) malloc(sizeof(casadi_int) * {sz_iw});
@@ -237,7 +239,7 @@ CASADI_SYMBOL_EXPORT int {loop}(const casadi_real* x0, const casadi_real* W,
   int flag = !iw || !w;
   for (i = 0; i < n && !flag; ++i) {{
     arg[0] = i ? X + (i - 1) * {nx} : x0;
-    arg[1] = W + i * {nw};
+    arg[1] = W + i * w_stride;
     arg[2] = k;
     arg[3] = h;
     res[0] = X + i * {nx};
@@ -257,10 +259,12 @@ _ADJOINT_LOOP_C = """
    its end state (aX[d, i + 1], plus what the later steps carried back) and on its outputs
    (aY[d, i]) go through {rev}, the step's reverse mode; the derivative with respect to
    the step's start state is carried on, the one with respect to k summed in gk. aX is
-   m x (n + 1) x nx and aY m x n x ny, row-major, as the caller keeps them. */
+   m x (n + 1) x nx and aY m x n x ny, row-major, as the caller keeps them; W as the
+   forward loop's. */
 CASADI_SYMBOL_EXPORT int {loop}(const casadi_real* X, const casadi_real* W,
     const casadi_real* k, const casadi_real* h, const casadi_real* aX,
-    const casadi_real* aY, casadi_real* carry, casadi_real* gk, long long n) {{
+    const casadi_real* aY, casadi_real* carry, casadi_real* gk, long long n,
+    long long w_stride) {{
   const casadi_real* arg[{sz_arg}];
   casadi_real* res[{sz_res}];
   casadi_int* iw = (casadi_int*) malloc(sizeof(casadi_int) * {sz_iw});
@@ -275,7 +279,7 @@ CASADI_SYMBOL_EXPORT int {loop}(const casadi_real* X, const casadi_real* W,
       for (j = 0; j < {ny}; ++j) seed_y[d * {ny} + j] = aY[(d * n + i) * {ny} + j];
     }}
     arg[0] = X + i * {nx};
-    arg[1] = W + i * {nw};
+    arg[1] = W + i * w_stride;
     arg[2] = k;
     arg[3] = h;
     arg[4] = 0;
@@ -310,8 +314,9 @@ def _check(arrays: dict[str, tuple[np.ndarray, int]]) -> None:
 class NativeLoop:
     """``n`` steps of a step function ``(x, w, k, h) -> (x1, y)`` in compiled C.
 
-    Call with C-contiguous float64 arrays: ``x0`` (nx), ``W`` (n × nw), ``k`` (nk),
-    ``h`` (1), and the results ``X`` (n × nx) and ``Y`` (n × ny), written in place.
+    Call with C-contiguous float64 arrays: ``x0`` (nx), ``W`` (step i's nw inputs from
+    number ``i * w_stride``; default nw), ``k`` (nk), ``h`` (1), and the results ``X``
+    (n × nx) and ``Y`` (n × ny), written in place.
     """
 
     nx: int
@@ -321,14 +326,15 @@ class NativeLoop:
     path: Path
     _fn: ctypes._CFuncPtr
 
-    def __call__(self, x0, W, k, h, X, Y, n: int) -> None:
-        _check({"x0": (x0, self.nx), "W": (W, n * self.nw), "h": (h, 1),
+    def __call__(self, x0, W, k, h, X, Y, n: int, w_stride: int | None = None) -> None:
+        w_stride = self.nw if w_stride is None else w_stride
+        _check({"x0": (x0, self.nx), "W": (W, (n - 1) * w_stride + self.nw), "h": (h, 1),
                 "X": (X, n * self.nx), "Y": (Y, n * self.ny)})
         if k.size != self.nk:
             raise ValueError(f"native loop: k has {k.size} numbers, not {self.nk}")
         _check({"k": (k, self.nk)})
         if self._fn(x0.ctypes.data, W.ctypes.data, k.ctypes.data, h.ctypes.data,
-                    X.ctypes.data, Y.ctypes.data, n):
+                    X.ctypes.data, Y.ctypes.data, n, w_stride):
             raise RuntimeError(f"the compiled step in {self.path} failed")
 
 
@@ -349,7 +355,7 @@ def _work_sizes(fn: ca.Function) -> dict[str, int]:
 def _loaded(lib: Path, name: str, n_pointers: int) -> ctypes._CFuncPtr:
     fn = getattr(ctypes.CDLL(str(lib)), name)
     fn.restype = ctypes.c_int
-    fn.argtypes = [ctypes.c_void_p] * n_pointers + [ctypes.c_longlong]
+    fn.argtypes = [ctypes.c_void_p] * n_pointers + [ctypes.c_longlong] * 2
     return fn
 
 
@@ -390,16 +396,20 @@ class NativeAdjoint:
     path: Path
     _fn: ctypes._CFuncPtr
 
-    def __call__(self, X, W, k, h, aX, aY, carry, gk, n: int) -> None:
+    def __call__(self, X, W, k, h, aX, aY, carry, gk, n: int, w_stride: int | None = None
+                 ) -> None:
         m = self.m
-        _check({"X": (X, (n + 1) * self.nx), "W": (W, n * self.nw), "h": (h, 1),
+        w_stride = self.nw if w_stride is None else w_stride
+        _check({"X": (X, (n + 1) * self.nx), "W": (W, (n - 1) * w_stride + self.nw),
+                "h": (h, 1),
                 "aX": (aX, m * (n + 1) * self.nx), "aY": (aY, m * n * self.ny),
                 "carry": (carry, m * self.nx), "gk": (gk, m * self.nk)})
         if k.size != self.nk or aX.size != m * (n + 1) * self.nx or aY.size != m * n * self.ny:
             raise ValueError("native adjoint: k, aX or aY of the wrong size")
         _check({"k": (k, self.nk)})
         if self._fn(X.ctypes.data, W.ctypes.data, k.ctypes.data, h.ctypes.data,
-                    aX.ctypes.data, aY.ctypes.data, carry.ctypes.data, gk.ctypes.data, n):
+                    aX.ctypes.data, aY.ctypes.data, carry.ctypes.data, gk.ctypes.data, n,
+                    w_stride):
             raise RuntimeError(f"the compiled adjoint in {self.path} failed")
 
 

@@ -158,14 +158,38 @@ def stage_times(integ: Integrator, h: float, n_steps: int) -> np.ndarray:
             * h).ravel()
 
 
+def _node_grid(integ: Integrator) -> tuple[int, list[int]] | None:
+    """The stage nodes as whole offsets on a grid of ``1 / grid`` step, or None."""
+    grid = math.lcm(*(Fraction(c).limit_denominator(1000).denominator for c in integ.nodes))
+    offsets = [round(c * grid) for c in integ.nodes]
+    if any(abs(o - c * grid) > 1e-12 for o, c in zip(offsets, integ.nodes, strict=True)):
+        return None
+    return grid, offsets
+
+
+def _distinct_inputs(integ: Integrator, inputs: Callable[[np.ndarray], np.ndarray],
+                     h: float, n_steps: int) -> tuple[np.ndarray, int] | None:
+    """``inputs`` at the distinct stage times of ``n_steps`` steps (padded to whole blocks)
+    and the rows a step advances, when each step's stage times are consecutive rows
+    (RK4's 0, 1/2, 1 on a grid of half steps): a step's stage inputs are then ``rows``
+    consecutive rows, read in place by the native loops. Else None."""
+    layout = _node_grid(integ)
+    if layout is None or layout[1] != list(range(len(integ.nodes))):
+        return None
+    grid = layout[0]
+    n = -(-n_steps // integ.steps) * integ.steps
+    times = np.arange(n * grid + len(integ.nodes)) * (h / grid)
+    return np.ascontiguousarray(inputs(times), dtype=float), grid
+
+
 def stage_inputs(integ: Integrator, inputs: Callable[[np.ndarray], np.ndarray], h: float,
                  n_steps: int) -> np.ndarray:
     """``inputs`` at every stage time (``stage_times``), each distinct time sampled once:
     RK4's last stage is the next step's first, so a third of the samples repeat."""
-    grid = math.lcm(*(Fraction(c).limit_denominator(1000).denominator for c in integ.nodes))
-    offsets = [round(c * grid) for c in integ.nodes]
-    if any(abs(o - c * grid) > 1e-12 for o, c in zip(offsets, integ.nodes, strict=True)):
+    layout = _node_grid(integ)
+    if layout is None:
         return inputs(stage_times(integ, h, n_steps))
+    grid, offsets = layout
     n_blocks = -(-n_steps // integ.steps)
     n = n_blocks * integ.steps
     index = (np.arange(n)[:, None] * grid + np.asarray(offsets)[None, :]).ravel()
@@ -209,16 +233,23 @@ def integrate(integ: Integrator, x0: np.ndarray, inputs: Callable[[np.ndarray], 
         buf.set_arg(2, memoryview(kin))
         buf.set_arg(3, memoryview(hin))
     # All stage-time inputs in one vectorised call (padded to whole blocks), laid out as
-    # the block wants them: per step, its stages' input columns (column-major).
-    U_all = np.ascontiguousarray(stage_inputs(integ, inputs, h, n_steps), dtype=float)
+    # the block wants them: per step, its stages' input columns (column-major); for the
+    # native loop each distinct time once, a step reading its rows in place.
+    shared = _distinct_inputs(integ, inputs, h, n_steps) if native is not None else None
+    if shared is not None:
+        U_all, rows = shared
+        w_stride = rows * U_all.shape[1]
+    else:
+        U_all = np.ascontiguousarray(stage_inputs(integ, inputs, h, n_steps), dtype=float)
+        rows, w_stride = len(nodes), None
     per_block = B * len(nodes)
     done = 0
     while done < n_steps:
         n = min(B, n_steps - done)
-        first = done * len(nodes)
+        first = done * rows
         if native is not None:
-            native(out[done], U_all[first : first + per_block], kin, hin,
-                   out[done + 1 : done + B + 1], outy[done : done + B], n)
+            native(out[done], U_all[first:].reshape(-1), kin, hin,
+                   out[done + 1 : done + B + 1], outy[done : done + B], n, w_stride)
         else:
             buf.set_arg(0, memoryview(out[done]))
             buf.set_arg(1, memoryview(U_all[first : first + per_block].reshape(-1)))
@@ -261,11 +292,17 @@ def integrate_adjoint(integ: Integrator, X: np.ndarray, inputs: Callable[[np.nda
     if aX.shape != (m, n + 1, integ.nx) or aY.shape != (m, n, integ.ny):
         raise ValueError(f"seeds must be ({m}, {n + 1}, {integ.nx}) and ({m}, {n}, {integ.ny})")
     if integ.native_adjoint is not None:
-        W = np.ascontiguousarray(stage_inputs(integ, inputs, h, n), dtype=float)
+        shared = _distinct_inputs(integ, inputs, h, n)
+        if shared is not None:
+            W, w_stride = shared[0], shared[1] * shared[0].shape[1]
+        else:
+            W = np.ascontiguousarray(stage_inputs(integ, inputs, h, n), dtype=float)
+            w_stride = None
         carry = np.zeros((m, integ.nx))
         gk = np.zeros((m, integ.nk))
         c = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731 (no copy if it is)
-        integ.native_adjoint(c(X), W, c(k), np.array([h]), c(aX), c(aY), carry, gk, n)
+        integ.native_adjoint(c(X), W.reshape(-1), c(k), np.array([h]), c(aX), c(aY), carry,
+                             gk, n, w_stride)
         return carry + aX[:, 0], gk
     nb = -(-n // B)
     aXp = np.zeros((m, nb * B + 1, integ.nx))
