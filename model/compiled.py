@@ -260,11 +260,12 @@ _ADJOINT_LOOP_C = """
    (aY[d, i]) go through {rev}, the step's reverse mode; the derivative with respect to
    the step's start state is carried on, the one with respect to k summed in gk. aX is
    m x (n + 1) x nx and aY m x n x ny, row-major, as the caller keeps them; W as the
-   forward loop's. */
+   forward loop's. Steps i1 - 1 down to i0 (a block at a time: the caller stays
+   responsive to Ctrl-C between blocks). */
 CASADI_SYMBOL_EXPORT int {loop}(const casadi_real* X, const casadi_real* W,
     const casadi_real* k, const casadi_real* h, const casadi_real* aX,
     const casadi_real* aY, casadi_real* carry, casadi_real* gk, long long n,
-    long long w_stride) {{
+    long long w_stride, long long i0, long long i1) {{
   const casadi_real* arg[{sz_arg}];
   casadi_real* res[{sz_res}];
   casadi_int* iw = (casadi_int*) malloc(sizeof(casadi_int) * {sz_iw});
@@ -272,7 +273,7 @@ CASADI_SYMBOL_EXPORT int {loop}(const casadi_real* X, const casadi_real* W,
   casadi_real seed[{mx}], seed_y[{my}], ak[{mk}];
   long long i;
   int d, j, flag = !iw || !w;
-  for (i = n - 1; i >= 0 && !flag; --i) {{
+  for (i = i1 - 1; i >= i0 && !flag; --i) {{
     for (d = 0; d < {m}; ++d) {{
       for (j = 0; j < {nx}; ++j)
         seed[d * {nx} + j] = aX[(d * (n + 1) + i + 1) * {nx} + j] + carry[d * {nx} + j];
@@ -352,10 +353,10 @@ def _work_sizes(fn: ca.Function) -> dict[str, int]:
             "sz_iw": max(fn.sz_iw(), 1), "sz_w": max(fn.sz_w(), 1)}
 
 
-def _loaded(lib: Path, name: str, n_pointers: int) -> ctypes._CFuncPtr:
+def _loaded(lib: Path, name: str, n_pointers: int, n_ints: int) -> ctypes._CFuncPtr:
     fn = getattr(ctypes.CDLL(str(lib)), name)
     fn.restype = ctypes.c_int
-    fn.argtypes = [ctypes.c_void_p] * n_pointers + [ctypes.c_longlong] * 2
+    fn.argtypes = [ctypes.c_void_p] * n_pointers + [ctypes.c_longlong] * n_ints
     return fn
 
 
@@ -374,7 +375,7 @@ def compile_loop(step: ca.Function, key: str | None = None) -> NativeLoop | None
                                **_work_sizes(step))
         lib = _build_library(step, name, key, extra)
     nk = step.sparsity_in(2).numel()
-    return NativeLoop(nx, nw, nk, ny, lib, _loaded(lib, name, 6))
+    return NativeLoop(nx, nw, nk, ny, lib, _loaded(lib, name, 6, 2))
 
 
 @dataclass(frozen=True, eq=False)
@@ -396,9 +397,13 @@ class NativeAdjoint:
     path: Path
     _fn: ctypes._CFuncPtr
 
-    def __call__(self, X, W, k, h, aX, aY, carry, gk, n: int, w_stride: int | None = None
-                 ) -> None:
+    def __call__(self, X, W, k, h, aX, aY, carry, gk, n: int, w_stride: int | None = None,
+                 steps: tuple[int, int] | None = None) -> None:
+        """``steps`` = (i0, i1): only steps i1 - 1 down to i0 (default: all n)."""
         m = self.m
+        i0, i1 = steps if steps is not None else (0, n)
+        if not 0 <= i0 <= i1 <= n:
+            raise ValueError(f"native adjoint: steps {i0}..{i1} outside 0..{n}")
         w_stride = self.nw if w_stride is None else w_stride
         _check({"X": (X, (n + 1) * self.nx), "W": (W, (n - 1) * w_stride + self.nw),
                 "h": (h, 1),
@@ -409,7 +414,7 @@ class NativeAdjoint:
         _check({"k": (k, self.nk)})
         if self._fn(X.ctypes.data, W.ctypes.data, k.ctypes.data, h.ctypes.data,
                     aX.ctypes.data, aY.ctypes.data, carry.ctypes.data, gk.ctypes.data, n,
-                    w_stride):
+                    w_stride, i0, i1):
             raise RuntimeError(f"the compiled adjoint in {self.path} failed")
 
 
@@ -430,4 +435,4 @@ def compile_adjoint_loop(step: ca.Function, m: int) -> NativeAdjoint | None:
                                        nx=nx, nw=nw, ny=ny, mx=m * nx, my=m * ny, mk=m * nk,
                                        **_work_sizes(rev))
         lib = _build_library(rev, name, key, extra)
-    return NativeAdjoint(m, nx, nw, nk, ny, lib, _loaded(lib, name, 8))
+    return NativeAdjoint(m, nx, nw, nk, ny, lib, _loaded(lib, name, 8, 4))

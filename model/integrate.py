@@ -301,8 +301,10 @@ def integrate_adjoint(integ: Integrator, X: np.ndarray, inputs: Callable[[np.nda
         carry = np.zeros((m, integ.nx))
         gk = np.zeros((m, integ.nk))
         c = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731 (no copy if it is)
-        integ.native_adjoint(c(X), W.reshape(-1), c(k), np.array([h]), c(aX), c(aY), carry,
-                             gk, n, w_stride)
+        args = (c(X), W.reshape(-1), c(k), np.array([h]), c(aX), c(aY), carry, gk, n,
+                w_stride)
+        for b in reversed(range(-(-n // B))):  # a block a call: Ctrl-C is heard between
+            integ.native_adjoint(*args, steps=(b * B, min((b + 1) * B, n)))
         return carry + aX[:, 0], gk
     nb = -(-n // B)
     aXp = np.zeros((m, nb * B + 1, integ.nx))

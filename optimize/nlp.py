@@ -15,6 +15,7 @@ limited-memory Hessian, from two starts; the answer is the best point any simula
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import pickle
@@ -458,8 +459,11 @@ def _parallel_starts(pb: _Problem, max_iter: int, progress: Any) -> list[_StartR
     start or dies without a result (killed, crashed, an interpreter that cannot import
     anchorsim) costs time, not the answer: the second start then runs here, after the
     first, with a warning."""
+    # Its own process group: ended as a whole (a compiler it runs too), and a terminal's
+    # Ctrl-C reaches only this process, which ends it.
     proc = subprocess.Popen([sys.executable, "-m", "anchorsim.optimize.second_start"],
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            start_new_session=True)
     messages: Queue = Queue()
 
     def read() -> None:
@@ -504,13 +508,7 @@ def _parallel_starts(pb: _Problem, max_iter: int, progress: Any) -> list[_StartR
         while not ended:
             handle(messages.get())
     finally:
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(2)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        _end_group(proc)
         proc.stdout.close()
     kind, *payload = ended[0]
     if kind == "error":
@@ -529,6 +527,23 @@ def _parallel_starts(pb: _Problem, max_iter: int, progress: Any) -> list[_StartR
         second.simulations += count["child"]  # the lost process's simulations ran too
         return [first, second]
     return [first, payload[0]]
+
+
+def _end_group(proc: subprocess.Popen) -> None:
+    """End ``proc`` if it still runs, and whatever it started (SIGTERM, SIGKILL after 1 s:
+    a compiler it runs would outlive it)."""
+    if proc.poll() is not None:
+        return
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(proc.pid, sig)
+        try:
+            proc.wait(1.0)
+            break
+        except subprocess.TimeoutExpired:
+            continue
+    with contextlib.suppress(ProcessLookupError, PermissionError):
+        os.killpg(proc.pid, signal.SIGKILL)  # the group's others, while it exists
 
 
 def _max_sin_to_stem(ev: Evaluator, run: Run) -> float:
