@@ -52,6 +52,17 @@ METRICS: tuple[str, ...] = (
     "winch_holds", "winch_hold_limit_kN", "stands_without_rope", "friction_margin_without_rope",
 )
 MAX_POINTS = 100_000
+# A local cluster's workers without Dask's sampling profiler (every 10 ms) and with its
+# event-loop ticks and memory and system monitors once a second (20-500 ms): on 2 cores
+# they made each point 30-40 % slower than in a plain process (tried: an 11-point slope
+# sweep's points took 4.05-4.45 s of worker time against 3.1 s serially; with these,
+# 3.4-3.6 s).
+WORKER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "1s",
+}
 
 
 @dataclass(frozen=True)
@@ -444,6 +455,7 @@ def _run_dask(todo: list[dict[str, float]], params: ParameterSet, plan: MotionPl
     finishes; stop (the rest cancelled) once ``enough()`` says so."""
     import logging
 
+    import dask
     from dask.distributed import Client, LocalCluster, as_completed
 
     from anchorsim.model.simulation import compiled_integrator
@@ -457,7 +469,7 @@ def _run_dask(todo: list[dict[str, float]], params: ParameterSet, plan: MotionPl
         client, cluster = Client(scheduler), None
     else:
         n = workers or os.cpu_count() or 1
-        with _children_ignore_ctrl_c():
+        with _children_ignore_ctrl_c(), dask.config.set(WORKER_CONFIG):
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                    dashboard_address=None, silence_logs=logging.ERROR,
                                    preload=["anchorsim._dask_worker"])

@@ -17,7 +17,7 @@ from anchorsim.model.parameters import load_parameters
 from anchorsim.model.rest import DEFAULT_SETTLE_MAX_S
 from anchorsim.model.simulation import DEFAULT_DT, compiled_integrator
 from anchorsim.model.topology import topology_of
-from anchorsim.sweeps import parse_axis, run_point, run_sweep
+from anchorsim.sweeps import WORKER_CONFIG, parse_axis, run_point, run_sweep
 from anchorsim.trajectories import load_plan
 
 DT = DEFAULT_DT
@@ -36,16 +36,18 @@ def main() -> None:
     t_serial = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    dask = run_sweep([axis], params, plan, out_dir=None, workers=2, plots=False,
-                     duration=JUDGED)
+    parallel = run_sweep([axis], params, plan, out_dir=None, workers=2, plots=False,
+                         duration=JUDGED)
     t_dask = time.perf_counter() - t0
 
     import logging
 
+    import dask
     from dask.distributed import Client, LocalCluster
 
-    with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None,
-                      silence_logs=logging.WARNING) as cluster, Client(cluster) as client:
+    with dask.config.set(WORKER_CONFIG), LocalCluster(
+            n_workers=2, threads_per_worker=1, dashboard_address=None,
+            silence_logs=logging.WARNING) as cluster, Client(cluster) as client:
         # Workers warm up as the serial run did (model loaded, one point simulated).
         client.run(lambda: run_point(params, plan, {"slope_percent": 50.0}, DT, JUDGED)
                    and None)
@@ -55,7 +57,7 @@ def main() -> None:
         client.gather(futs)
         t_dask_warm = time.perf_counter() - t0
 
-    assert (dask.table["rope_tension_max_kN"].to_numpy()
+    assert (parallel.table["rope_tension_max_kN"].to_numpy()
             == serial.table["rope_tension_max_kN"].to_numpy()).all()
     simulated = float(serial.table["elapsed_s"].sum())
     n = len(axis.values)
@@ -68,7 +70,8 @@ def main() -> None:
           f"{t_serial / t_dask:.2f}x, efficiency {t_serial / t_dask / 2:.0%}")
     print(f"Dask, 2 warm workers:          {t_dask_warm:6.2f} s -> speed-up "
           f"{t_serial / t_dask_warm:.2f}x, efficiency {t_serial / t_dask_warm / 2:.0%} "
-          "(target >= 1.8x)")
+          "(target >= 1.8x); against the points' own serial time (the warm run does not "
+          f"do the sweep's own work): {simulated / t_dask_warm:.2f}x")
 
 
 if __name__ == "__main__":
