@@ -56,7 +56,7 @@ MAX_POINTS = 100_000
 # event-loop ticks and memory and system monitors once a second (20-500 ms): on 2 cores
 # they made each point 30-40 % slower than in a plain process (tried: an 11-point slope
 # sweep's points took 4.05-4.45 s of worker time against 3.1 s serially; with these,
-# 3.4-3.6 s).
+# 3.4-3.6 s; benchmarks/risk.py's 1,000 samples 209 s without, 186-189 s with).
 WORKER_CONFIG = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "1s",
