@@ -311,14 +311,40 @@ def _check(arrays: dict[str, tuple[np.ndarray, int]]) -> None:
                              f"at least {size} numbers")
 
 
-@dataclass(frozen=True, eq=False)
-class NativeLoop:
-    """``n`` steps of a step function ``(x, w, k, h) -> (x1, y)`` in compiled C.
+def _step_sizes(step: ca.Function) -> tuple[int, int, int, int]:
+    """``(nx, nw, nk, ny)`` of a dense step ``(x, w, k, h) -> (x1, y)``."""
+    if not all(step.sparsity_in(i).is_dense() for i in range(4)) or not all(
+            step.sparsity_out(i).is_dense() for i in range(2)):
+        raise ValueError(f"{step.name()}: a native loop needs dense inputs and outputs")
+    return (step.sparsity_in(0).numel(), step.sparsity_in(1).numel(),
+            step.sparsity_in(2).numel(), step.sparsity_out(1).numel())
 
-    Call with C-contiguous float64 arrays: ``x0`` (nx), ``W`` (step i's nw inputs from
-    number ``i * w_stride``; default nw), ``k`` (nk), ``h`` (1), and the results ``X``
-    (n × nx) and ``Y`` (n × ny), written in place.
-    """
+
+def _work_sizes(fn: ca.Function) -> dict[str, int]:
+    return {"sz_arg": max(fn.sz_arg(), 8), "sz_res": max(fn.sz_res(), 4),
+            "sz_iw": max(fn.sz_iw(), 1), "sz_w": max(fn.sz_w(), 1)}
+
+
+def _native(fn: ca.Function, name: str, key: str, template: str, n_pointers: int,
+            n_ints: int, **sizes: int) -> tuple[Path, ctypes._CFuncPtr] | None:
+    """The library of ``fn`` with ``template`` (a loop named ``name``) appended, from the
+    cache or compiled now, and its loop loaded; None without a C compiler."""
+    lib = _cached_library(name, key)
+    if lib is None:
+        if compiler() is None:
+            return None
+        extra = template.format(loop=name, **sizes, **_work_sizes(fn))
+        lib = _build_library(fn, name, key, extra)
+    loop = getattr(ctypes.CDLL(str(lib)), name)
+    loop.restype = ctypes.c_int
+    loop.argtypes = [ctypes.c_void_p] * n_pointers + [ctypes.c_longlong] * n_ints
+    return lib, loop
+
+
+@dataclass(frozen=True, eq=False)
+class _NativeStep:
+    """A loop in C over a step ``(x, w, k, h) -> (x1, y)`` of these sizes, loaded from
+    ``path``."""
 
     nx: int
     nw: int
@@ -327,6 +353,23 @@ class NativeLoop:
     path: Path
     _fn: ctypes._CFuncPtr
 
+    _what = "loop"  # for the message when the compiled code fails
+
+    def _run(self, *args: int) -> None:
+        if self._fn(*args):
+            raise RuntimeError(f"the compiled {self._what} in {self.path} failed")
+
+
+class NativeLoop(_NativeStep):
+    """``n`` steps of a step function ``(x, w, k, h) -> (x1, y)`` in compiled C.
+
+    Call with C-contiguous float64 arrays: ``x0`` (nx), ``W`` (step i's nw inputs from
+    number ``i * w_stride``; default nw), ``k`` (nk), ``h`` (1), and the results ``X``
+    (n × nx) and ``Y`` (n × ny), written in place.
+    """
+
+    _what = "step"
+
     def __call__(self, x0, W, k, h, X, Y, n: int, w_stride: int | None = None) -> None:
         w_stride = self.nw if w_stride is None else w_stride
         _check({"x0": (x0, self.nx), "W": (W, (n - 1) * w_stride + self.nw), "h": (h, 1),
@@ -334,52 +377,23 @@ class NativeLoop:
         if k.size != self.nk:
             raise ValueError(f"native loop: k has {k.size} numbers, not {self.nk}")
         _check({"k": (k, self.nk)})
-        if self._fn(x0.ctypes.data, W.ctypes.data, k.ctypes.data, h.ctypes.data,
-                    X.ctypes.data, Y.ctypes.data, n, w_stride):
-            raise RuntimeError(f"the compiled step in {self.path} failed")
-
-
-def _step_sizes(step: ca.Function) -> tuple[int, int, int]:
-    """``(nx, nw, ny)`` of a dense step ``(x, w, k, h) -> (x1, y)``."""
-    if not all(step.sparsity_in(i).is_dense() for i in range(4)) or not all(
-            step.sparsity_out(i).is_dense() for i in range(2)):
-        raise ValueError(f"{step.name()}: a native loop needs dense inputs and outputs")
-    return (step.sparsity_in(0).numel(), step.sparsity_in(1).numel(),
-            step.sparsity_out(1).numel())
-
-
-def _work_sizes(fn: ca.Function) -> dict[str, int]:
-    return {"sz_arg": max(fn.sz_arg(), 8), "sz_res": max(fn.sz_res(), 4),
-            "sz_iw": max(fn.sz_iw(), 1), "sz_w": max(fn.sz_w(), 1)}
-
-
-def _loaded(lib: Path, name: str, n_pointers: int, n_ints: int) -> ctypes._CFuncPtr:
-    fn = getattr(ctypes.CDLL(str(lib)), name)
-    fn.restype = ctypes.c_int
-    fn.argtypes = [ctypes.c_void_p] * n_pointers + [ctypes.c_longlong] * n_ints
-    return fn
+        self._run(x0.ctypes.data, W.ctypes.data, k.ctypes.data, h.ctypes.data,
+                  X.ctypes.data, Y.ctypes.data, n, w_stride)
 
 
 def compile_loop(step: ca.Function, key: str | None = None) -> NativeLoop | None:
     """A ``NativeLoop`` over ``step`` (from the cache when present), or None without a C
     compiler. ``step`` is ``(x, w, k, h) -> (x1, y)``, dense, as ``build_integrator``'s;
     ``key`` its ``structural_key``, when known (computing it costs 0.05 s)."""
-    nx, nw, ny = _step_sizes(step)
+    nx, nw, nk, ny = _step_sizes(step)
     name = f"{step.name()}_loop"
-    key = key or structural_key(step)
-    lib = _cached_library(name, key)
-    if lib is None:
-        if compiler() is None:
-            return None
-        extra = _LOOP_C.format(step=step.name(), loop=name, nx=nx, nw=nw, ny=ny,
-                               **_work_sizes(step))
-        lib = _build_library(step, name, key, extra)
-    nk = step.sparsity_in(2).numel()
-    return NativeLoop(nx, nw, nk, ny, lib, _loaded(lib, name, 6, 2))
+    found = _native(step, name, key or structural_key(step), _LOOP_C, 6, 2,
+                    step=step.name(), nx=nx, nw=nw, ny=ny)
+    return None if found is None else NativeLoop(nx, nw, nk, ny, *found)
 
 
 @dataclass(frozen=True, eq=False)
-class NativeAdjoint:
+class NativeAdjoint(_NativeStep):
     """The reverse sweep of a ``NativeLoop``'s ``n`` steps for ``m`` seed directions.
 
     Call with C-contiguous float64 arrays: the states ``X`` ((n + 1) × nx), ``W``
@@ -390,12 +404,7 @@ class NativeAdjoint:
     """
 
     m: int
-    nx: int
-    nw: int
-    nk: int
-    ny: int
-    path: Path
-    _fn: ctypes._CFuncPtr
+    _what = "adjoint"
 
     def __call__(self, X, W, k, h, aX, aY, carry, gk, n: int, w_stride: int | None = None,
                  steps: tuple[int, int] | None = None) -> None:
@@ -412,27 +421,19 @@ class NativeAdjoint:
         if k.size != self.nk or aX.size != m * (n + 1) * self.nx or aY.size != m * n * self.ny:
             raise ValueError("native adjoint: k, aX or aY of the wrong size")
         _check({"k": (k, self.nk)})
-        if self._fn(X.ctypes.data, W.ctypes.data, k.ctypes.data, h.ctypes.data,
-                    aX.ctypes.data, aY.ctypes.data, carry.ctypes.data, gk.ctypes.data, n,
-                    w_stride, i0, i1):
-            raise RuntimeError(f"the compiled adjoint in {self.path} failed")
+        self._run(X.ctypes.data, W.ctypes.data, k.ctypes.data, h.ctypes.data,
+                  aX.ctypes.data, aY.ctypes.data, carry.ctypes.data, gk.ctypes.data, n,
+                  w_stride, i0, i1)
 
 
 def compile_adjoint_loop(step: ca.Function, m: int) -> NativeAdjoint | None:
     """A ``NativeAdjoint`` of ``step`` for ``m`` directions (from the cache when present),
     or None without a C compiler. The step's reverse mode recomputes the step from its
     stored start state, so the sweep needs the forward run's states and nothing else."""
-    nx, nw, ny = _step_sizes(step)
-    nk = step.sparsity_in(2).numel()
+    nx, nw, nk, ny = _step_sizes(step)
     rev = step.reverse(m)
     name = f"{step.name()}_adjoint{m}_loop"
-    key = structural_key(rev)
-    lib = _cached_library(name, key)
-    if lib is None:
-        if compiler() is None:
-            return None
-        extra = _ADJOINT_LOOP_C.format(step=step.name(), rev=rev.name(), loop=name, m=m,
-                                       nx=nx, nw=nw, ny=ny, mx=m * nx, my=m * ny, mk=m * nk,
-                                       **_work_sizes(rev))
-        lib = _build_library(rev, name, key, extra)
-    return NativeAdjoint(m, nx, nw, nk, ny, lib, _loaded(lib, name, 8, 4))
+    found = _native(rev, name, structural_key(rev), _ADJOINT_LOOP_C, 8, 4,
+                    step=step.name(), rev=rev.name(), m=m, nx=nx, nw=nw, ny=ny,
+                    mx=m * nx, my=m * ny, mk=m * nk)
+    return None if found is None else NativeAdjoint(nx, nw, nk, ny, *found, m=m)

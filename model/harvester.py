@@ -107,8 +107,8 @@ class HarvesterModel:
     energy: ca.Function
     mass_points: ca.Function
     mass_point_names: tuple[str, ...]
+    state_jacobian: ca.Function
     topology: Topology = PAPER
-    state_jacobian: ca.Function | None = None
 
     @property
     def layout(self) -> Layout:

@@ -18,12 +18,14 @@ from fractions import Fraction
 import casadi as ca
 import numpy as np
 
+from .build_cache import MODEL_SOURCES, cached_build
 from .compiled import (
     NativeAdjoint,
     NativeLoop,
     compile_adjoint_loop,
     compile_function,
     compile_loop,
+    structural_key,
 )
 from .lagrange import Dynamics
 from .rk import RK4, ButcherTableau, rk_step
@@ -137,6 +139,20 @@ def build_integrator(dynamics: Dynamics, outputs: ca.Function, prescribed: ca.Fu
     return compile_integrator(integ) if compile else integ
 
 
+def cached_integrator(name: str, args: tuple, build: Callable[[], Integrator],
+                      packages: tuple[str, ...] = MODEL_SOURCES, compile: bool = True
+                      ) -> Integrator:
+    """``build()`` (an uncompiled ``build_integrator``) kept on disk with its step's key
+    (``model.build_cache``: ``name``, ``args`` and the source of ``packages``), then
+    compiled (``compile_integrator``) unless ``compile`` is False."""
+    def make() -> tuple[Integrator, str]:
+        integ = build()
+        return integ, structural_key(integ.step)
+
+    integ, key = cached_build(name, args, make, packages)
+    return compile_integrator(integ, key) if compile else integ
+
+
 def compile_integrator(integ: Integrator, step_key: str | None = None) -> Integrator:
     """``integ`` with its native loops (from the cache when present; ``step_key``: the
     step's ``compiled.structural_key`` when known), or, without a C compiler, with its
@@ -180,6 +196,19 @@ def _distinct_inputs(integ: Integrator, inputs: Callable[[np.ndarray], np.ndarra
     n = -(-n_steps // integ.steps) * integ.steps
     times = np.arange(n * grid + len(integ.nodes)) * (h / grid)
     return np.ascontiguousarray(inputs(times), dtype=float), grid
+
+
+def _native_inputs(integ: Integrator, inputs: Callable[[np.ndarray], np.ndarray], h: float,
+                   n_steps: int) -> tuple[np.ndarray, int, int | None]:
+    """Stage inputs for the native loops: the array, the rows a step advances and the
+    numbers it advances (None: the loop's default, a step's own inputs), shared between
+    steps where ``_distinct_inputs`` allows."""
+    shared = _distinct_inputs(integ, inputs, h, n_steps)
+    if shared is not None:
+        W, rows = shared
+        return W, rows, rows * W.shape[1]
+    W = np.ascontiguousarray(stage_inputs(integ, inputs, h, n_steps), dtype=float)
+    return W, len(integ.nodes), None
 
 
 def stage_inputs(integ: Integrator, inputs: Callable[[np.ndarray], np.ndarray], h: float,
@@ -235,13 +264,11 @@ def integrate(integ: Integrator, x0: np.ndarray, inputs: Callable[[np.ndarray], 
     # All stage-time inputs in one vectorised call (padded to whole blocks), laid out as
     # the block wants them: per step, its stages' input columns (column-major); for the
     # native loop each distinct time once, a step reading its rows in place.
-    shared = _distinct_inputs(integ, inputs, h, n_steps) if native is not None else None
-    if shared is not None:
-        U_all, rows = shared
-        w_stride = rows * U_all.shape[1]
+    if native is not None:
+        U_all, rows, w_stride = _native_inputs(integ, inputs, h, n_steps)
     else:
         U_all = np.ascontiguousarray(stage_inputs(integ, inputs, h, n_steps), dtype=float)
-        rows, w_stride = len(nodes), None
+        rows = len(nodes)
     per_block = B * len(nodes)
     done = 0
     while done < n_steps:
@@ -292,12 +319,7 @@ def integrate_adjoint(integ: Integrator, X: np.ndarray, inputs: Callable[[np.nda
     if aX.shape != (m, n + 1, integ.nx) or aY.shape != (m, n, integ.ny):
         raise ValueError(f"seeds must be ({m}, {n + 1}, {integ.nx}) and ({m}, {n}, {integ.ny})")
     if integ.native_adjoint is not None:
-        shared = _distinct_inputs(integ, inputs, h, n)
-        if shared is not None:
-            W, w_stride = shared[0], shared[1] * shared[0].shape[1]
-        else:
-            W = np.ascontiguousarray(stage_inputs(integ, inputs, h, n), dtype=float)
-            w_stride = None
+        W, _, w_stride = _native_inputs(integ, inputs, h, n)
         carry = np.zeros((m, integ.nx))
         gk = np.zeros((m, integ.nk))
         c = lambda a: np.ascontiguousarray(a, dtype=float)  # noqa: E731 (no copy if it is)

@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cache
 
-import casadi as ca
 import numpy as np
 
 from .harvester import BRAKE_SLIP_TIME_S, HarvesterModel
@@ -62,17 +60,6 @@ def rk4_step_bound(eigenvalues: np.ndarray) -> float:
     return lo
 
 
-@cache
-def _jacobian_function(model: HarvesterModel) -> ca.Function:
-    if model.state_jacobian is not None:
-        return model.state_jacobian
-    rhs = model.dynamics.rhs
-    x = ca.SX.sym("x", rhs.sparsity_in(0).numel())
-    u = ca.SX.sym("u", rhs.sparsity_in(1).numel())
-    k = ca.SX.sym("k", rhs.sparsity_in(2).numel())
-    return ca.Function("A", [x, u, k], [ca.jacobian(rhs(x, u, k), x)])
-
-
 def parked_modes(model: HarvesterModel, params: ParameterSet,
                  u0: np.ndarray) -> tuple[InitialState, np.ndarray, ModalAnalysis]:
     """Initial equilibrium, the right-hand side's constants and the modes there (with the
@@ -111,7 +98,7 @@ def modal_analysis(model: HarvesterModel, x0: np.ndarray, u0: np.ndarray, k: np.
     """
     npar = model.prescribed.sparsity_in(1).numel()
     u_points = np.asarray(model.prescribed(u0, k[:npar])).ravel()
-    A = np.asarray(_jacobian_function(model)(x0, u_points, k))
+    A = np.asarray(model.state_jacobian(x0, u_points, k))
     coordinates = model.layout.coordinates
     nq = len(coordinates)
     lam, vec = np.linalg.eig(A)

@@ -20,8 +20,6 @@ from anchorsim.trajectories import (
     load_plan,
 )
 
-from .build_cache import cached_build
-from .compiled import structural_key
 from .coordinates import Layout
 from .harvester import HarvesterModel, build_model
 from .horizon import Horizon
@@ -29,7 +27,7 @@ from .integrate import (
     DivergenceError,
     Integrator,
     build_integrator,
-    compile_integrator,
+    cached_integrator,
     integrate,
 )
 from .modes import ModalAnalysis, parked_modes
@@ -71,14 +69,11 @@ def compiled_integrator(compile: bool = True, topology: Topology = PAPER
     compiled RK4 block (built once per process and topology, and kept on disk between
     processes: ``model.build_cache``)."""
     model = build_model(topology)
-
-    def make() -> tuple[Integrator, str]:
-        integ = build_integrator(model.dynamics, model.outputs, model.prescribed,
-                                 compile=False)
-        return integ, structural_key(integ.step)
-
-    integ, key = cached_build("rk4-block", (topology,), make)
-    return model, compile_integrator(integ, key) if compile else integ
+    integ = cached_integrator(
+        "rk4-block", (topology,),
+        lambda: build_integrator(model.dynamics, model.outputs, model.prescribed,
+                                 compile=False), compile=compile)
+    return model, integ
 
 
 def plan_inputs(plan: MotionPlan) -> Callable[[np.ndarray], np.ndarray]:

@@ -20,14 +20,14 @@ from functools import cache
 import casadi as ca
 import numpy as np
 
-from anchorsim.model.build_cache import MODEL_SOURCES, cached_build
-from anchorsim.model.compiled import compiler, structural_key
+from anchorsim.model.build_cache import MODEL_SOURCES
+from anchorsim.model.compiled import compiler
 from anchorsim.model.harvester import INTERNAL_KEYS
 from anchorsim.model.integrate import (
     Drive,
     Integrator,
     build_integrator,
-    compile_integrator,
+    cached_integrator,
     integrate,
     integrate_adjoint,
 )
@@ -75,16 +75,14 @@ def opt_integrator(width: float = SMOOTHING_WIDTH, topology: Topology = PAPER) -
     gradients (its step, the RK4 step's reverse mode for three directions, has 6.6 times
     the forward step's instructions: benchmarks/optimize.py measures the sweep against a
     simulation). Built once per topology and kept on disk (``model.build_cache``)."""
-    def make() -> tuple[Integrator, str]:
+    def build() -> Integrator:
         model, _ = compiled_integrator(False, topology)
-        integ = build_integrator(model.dynamics, model.outputs, model.prescribed,
-                                 drive=_link_drive(width), name="opt_block",
-                                 adjoint_directions=len(Evaluator.MEASURES), compile=False)
-        return integ, structural_key(integ.step)
+        return build_integrator(model.dynamics, model.outputs, model.prescribed,
+                                drive=_link_drive(width), name="opt_block",
+                                adjoint_directions=len(Evaluator.MEASURES), compile=False)
 
-    integ, key = cached_build("optimiser", (width, topology), make,
-                              (*MODEL_SOURCES, "anchorsim.optimize"))
-    return compile_integrator(integ, key)
+    return cached_integrator("optimiser", (width, topology), build,
+                             (*MODEL_SOURCES, "anchorsim.optimize"))
 
 
 @dataclass(frozen=True)

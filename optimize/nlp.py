@@ -315,6 +315,13 @@ class _StartResult:
     gradients: int
 
 
+def _after(progress: Any, done: int) -> Any:
+    """``progress`` counting on from ``done`` simulations (None stays None)."""
+    if progress is None:
+        return None
+    return lambda n, measures: progress(done + n, measures)
+
+
 def _solve_start(pb: _Problem, which: int, max_iter: int, progress: Any = None
                  ) -> _StartResult:
     """Start ``which`` (0: the baseline; 1: the gentle start at the screened pre-tension)
@@ -375,15 +382,10 @@ def optimize_site(site: Site, mode: str = "both", max_iter: int = 30,
     if side_by_side:
         results = _parallel_starts(pb, max_iter, progress)
     else:
-        results, done = [], 0
-
-        def counted(n: int, measures: dict) -> None:
-            if progress is not None:
-                progress(done + n, measures)
-
+        results = []
         for which in range(n_starts):
-            results.append(_solve_start(pb, which, max_iter, counted))
-            done += results[-1].simulations
+            done = sum(r.simulations for r in results)
+            results.append(_solve_start(pb, which, max_iter, _after(progress, done)))
     best = None
     for r in results:
         if r.best is not None and (best is None or r.best[0] < best[0]):
@@ -517,13 +519,8 @@ def _parallel_starts(pb: _Problem, max_iter: int, progress: Any) -> list[_StartR
         log.warning("the optimiser's second start ended in its own process without a "
                     "result (exit code %s); solving it here, after the first",
                     proc.returncode)
-        done = count["own"] + count["child"]
-
-        def counted(n: int, measures: dict) -> None:
-            if progress is not None:
-                progress(done + n, measures)
-
-        second = _solve_start(pb, 1, max_iter, counted)
+        second = _solve_start(pb, 1, max_iter,
+                              _after(progress, count["own"] + count["child"]))
         second.simulations += count["child"]  # the lost process's simulations ran too
         return [first, second]
     return [first, payload[0]]
