@@ -22,6 +22,7 @@ if not (CHROMIUM and DRIVER):
     pytest.skip("no chromium and chromedriver here", allow_module_level=True)
 
 from selenium import webdriver  # noqa: E402
+from selenium.common.exceptions import StaleElementReferenceException  # noqa: E402
 from selenium.webdriver.chrome.service import Service  # noqa: E402
 from selenium.webdriver.common.by import By  # noqa: E402
 from selenium.webdriver.support.ui import Select, WebDriverWait  # noqa: E402
@@ -102,7 +103,9 @@ def test_a_site_runs_to_a_recommendation_and_a_plot(server, browser, tmp_path):
 def test_a_bad_value_shows_the_message_beside_its_field(server, browser):
     fill(browser, server, slope="31", slope_unit="deg", rope_length_m="-3")
     browser.find_element(By.ID, "run").click()
-    error = browser.find_element(By.ID, "error-rope_length_m")
+    # the click only submits the form: wait for the answer page, not the form still shown
+    error = WebDriverWait(browser, 30).until(
+        lambda b: b.find_element(By.ID, "error-rope_length_m"))
     assert "rope_length_m" in error.text
     field = browser.find_element(By.ID, "field-rope_length_m")
     assert error in field.find_elements(By.CLASS_NAME, "error")
@@ -132,8 +135,8 @@ def test_cancel_stops_a_running_optimisation_within_two_seconds(server, browser)
     time.sleep(4.0)  # into the optimiser's evaluations
     t0 = time.time()
     browser.find_element(By.ID, "cancel").click()
-    WebDriverWait(browser, 5).until(lambda b: b.find_element(By.ID, "status").text
-                                    == "cancelled")
+    WebDriverWait(browser, 5, ignored_exceptions=(StaleElementReferenceException,)).until(
+        lambda b: b.find_element(By.ID, "status").text == "cancelled")  # the page reloads
     assert time.time() - t0 < 2.0
     assert not browser.find_elements(By.ID, "recommendation")
 
