@@ -15,6 +15,7 @@ from anchorsim.model.simulation import DEFAULT_DT, SimulationResult, simulate_ov
 from anchorsim.model.statistics import PlotRows, RunStatistics, ground_slip
 from anchorsim.optimize import InfeasibleSiteError, Optimum, Site, optimize_site
 from anchorsim.optimize.evaluate import BETA_KN
+from anchorsim.optimize.nlp import STALL_ITERATIONS, STALL_PEAK_REL, STALL_VIOLATION
 from anchorsim.optimize.profiles import SMOOTHING_WIDTH
 from anchorsim.report import format_optimum
 from anchorsim.trajectories import LINKS, MotionPlan, dumps_plan, plan_to_dict, setpoints_frame
@@ -367,7 +368,8 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
                          "wheel loads by less than the re-simulation's resolution")
     return {
         # "optimal": IPOPT converged; "feasible": every requirement holds at the best point
-        # found, but the iteration limit came first (a lower peak may exist).
+        # found, but the stall rule or the iteration limit came first (a lower peak may
+        # exist).
         "status": ("infeasible" if diagnosis else "optimal" if opt.converged else "feasible"),
         "feasible": not diagnosis,
         "diagnosis": diagnosis,
@@ -397,6 +399,11 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
         "links": links,
         "solver": {
             "ipopt_status": opt.status, "success": opt.success, "iterations": opt.iterations,
+            # a start's status "Stalled": its best point gained less than these for
+            # stall_iterations IPOPT iterations in a row, and the start ended there
+            "stall_rule": {"stall_iterations": STALL_ITERATIONS,
+                           "peak_relative": STALL_PEAK_REL,
+                           "scaled_violation": STALL_VIOLATION},
             "wall_time_s": opt.wall_time_s, "simulations": opt.simulations,
             "gradient_sweeps": opt.gradients, "active_constraints": opt.active,
             "variables": dict(zip(opt.names, map(float, opt.z), strict=True)),

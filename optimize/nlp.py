@@ -11,6 +11,10 @@ its target by the cycle time within the machine's speed and acceleration limits,
 ordering rules; judged over the cycle time and a settling time after it, or over the
 site's cycles there and back (``site_horizon``). IPOPT with a
 limited-memory Hessian, from two starts; the answer is the best point any simulation saw.
+A start ends at IPOPT's convergence, at the iteration limit, or once its best point has
+stopped improving (``STALL_ITERATIONS``: the sharp smooth maximum and the friction make
+the measures rough, and on the example sites IPOPT went on 22-24 iterations past its best
+point without finding a better one).
 """
 
 from __future__ import annotations
@@ -119,6 +123,13 @@ def violation(g: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, scale: np.ndarray
 
 FEASIBILITY_TOL = 1e-3  # summed scaled violation still counted as feasible
 CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+# A start also ends when its best point has stopped improving: no gain of more than
+# STALL_PEAK_REL of the peak, or of STALL_VIOLATION in a summed scaled violation (the
+# margins' or all), over STALL_ITERATIONS IPOPT iterations in a row.
+STALL_ITERATIONS = 8
+STALL_PEAK_REL = 1e-3
+STALL_VIOLATION = 1e-3
+STALLED = "Stalled"  # the start's status when the stall rule ended it
 
 
 class _Incumbent:
@@ -132,6 +143,8 @@ class _Incumbent:
                  scale: np.ndarray) -> None:
         self.analytic, self.lbg, self.ubg, self.scale = analytic, lbg, ubg, scale
         self.best: tuple[tuple, np.ndarray, np.ndarray] | None = None
+        self.gains = 0  # how often the best point improved by more than the stall rule's
+        self._mark: tuple | None = None  # the score at the last such gain
 
     def score(self, z: np.ndarray, run: Run) -> tuple[tuple, np.ndarray]:
         m = run.measures
@@ -147,6 +160,59 @@ class _Incumbent:
         sc, g = self.score(z, run)
         if self.best is None or sc < self.best[0]:
             self.best = (sc, z.copy(), g)
+            if self._mark is None or _gain(self._mark, sc):
+                self._mark = sc
+                self.gains += 1
+
+
+def _gain(old: tuple, new: tuple) -> bool:
+    """Whether score ``new`` beats ``old`` by more than the stall rule's tolerances: it is
+    feasible where ``old`` was not, or in the first of (margins' violation, violation,
+    peak) that differs by more than its tolerance it is the lower."""
+    if old[0] != new[0]:
+        return new[0] < old[0]
+    tol = (STALL_VIOLATION, STALL_VIOLATION, STALL_PEAK_REL * abs(old[3]))
+    for a, b, t in zip(old[1:], new[1:], tol, strict=True):
+        if abs(a - b) > t:
+            return b < a
+    return False
+
+
+class _StallWatch(ca.Callback):
+    """IPOPT's iteration callback: ends the solve (``stalled``) once the incumbent has
+    had no gain (``_Incumbent.gains``) for ``STALL_ITERATIONS`` iterations in a row."""
+
+    def __init__(self, incumbent: _Incumbent, nx: int, ng: int) -> None:
+        ca.Callback.__init__(self)
+        self.incumbent, self.nx, self.ng = incumbent, nx, ng
+        self.stalled = False
+        self._gains, self._since = -1, 0
+        self.construct("stall_watch", {})
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "stop"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        n = {"x": self.nx, "f": 1, "g": self.ng, "lam_x": self.nx, "lam_g": self.ng,
+             "lam_p": 0}[ca.nlpsol_out(i)]
+        return ca.Sparsity.dense(n, 1)
+
+    def eval(self, arg: list) -> list:
+        if self.incumbent.gains != self._gains:
+            self._gains, self._since = self.incumbent.gains, 0
+        else:
+            self._since += 1
+        self.stalled = self._since >= STALL_ITERATIONS
+        return [1 if self.stalled else 0]  # non-zero: IPOPT stops (User_Requested_Stop)
 
 
 @dataclass
@@ -325,7 +391,7 @@ def _after(progress: Any, done: int) -> Any:
 def _solve_start(pb: _Problem, which: int, max_iter: int, progress: Any = None
                  ) -> _StartResult:
     """Start ``which`` (0: the baseline; 1: the gentle start at the screened pre-tension)
-    solved by IPOPT up to ``max_iter`` iterations."""
+    solved by IPOPT up to ``max_iter`` iterations, or until it stalls (``_StallWatch``)."""
     lay = pb.lay
     counter = {"simulations": 0, "gradients": 0}
     incumbent = _Incumbent(ca.Function("analytic", [pb.z], [ca.vertcat(*pb.extra_g)]),
@@ -333,7 +399,9 @@ def _solve_start(pb: _Problem, which: int, max_iter: int, progress: Any = None
     sim = SimulationCallback(pb.ev, lay, counter, progress, incumbent)
     y = sim(pb.z)
     g = ca.vertcat(y[0], y[1], y[2], *pb.extra_g)
+    watch = _StallWatch(incumbent, len(lay.names), g.numel())
     opts = {
+        "iteration_callback": watch,
         "ipopt.hessian_approximation": "limited-memory",
         "ipopt.max_iter": max_iter,
         "ipopt.tol": 1e-3,
@@ -351,7 +419,8 @@ def _solve_start(pb: _Problem, which: int, max_iter: int, progress: Any = None
     if sim.interrupted:  # Ctrl-C inside IPOPT: stop here, not after the next start
         raise KeyboardInterrupt
     stats = solver.stats()
-    return _StartResult(incumbent.best, [str(stats["return_status"])],
+    status = STALLED if watch.stalled else str(stats["return_status"])
+    return _StartResult(incumbent.best, [status],
                         int(stats["iter_count"]), counter["simulations"],
                         counter["gradients"])
 

@@ -300,6 +300,68 @@ def test_the_incumbent_prefers_feasible_then_the_lowest_peak():
     assert violation(np.array([-5.0]), np.array([0.6]), np.array([np.inf]),
                      np.array([28.0])) == pytest.approx(0.2)
 
+
+def test_the_stall_rule_counts_only_gains_beyond_its_tolerances():
+    """A start ends once its best point has not improved by more than the tolerances
+    (0.1 % of the peak, 1e-3 of a scaled violation) for STALL_ITERATIONS iterations."""
+    import casadi as ca
+
+    from anchorsim.optimize.nlp import _Incumbent
+
+    z = ca.MX.sym("z", 1)
+    inc = _Incumbent(ca.Function("a", [z], [z]), np.array([-np.inf, -10, 0.5, 0.0]),
+                         np.array([20.0, 10, np.inf, 1.0]), np.array([20.0, 10, 28, 1]))
+
+    class FakeRun:
+        def __init__(self, peak, slide):
+            self.measures = {"peak_kN": peak, "slide_mm": slide, "min_wheel_load_kN": 1.0}
+
+    steps = [((19.0, 12.0), 1),  # the first point: a gain
+             ((19.0, 11.995), 1),  # 0.0005 less violation: better, not a gain
+             ((19.0, 11.98), 2),  # 0.002 less than at the last gain: a gain
+             ((18.0, 9.0), 3),  # feasible: a gain
+             ((17.99, 9.0), 3),  # 0.06 % below the last gain's 18.0: no gain
+             ((17.985, 9.0), 3),  # 0.08 %: still none
+             ((17.98, 9.0), 4),  # 0.11 %: a gain
+             ((17.97, 9.0), 4)]  # 0.06 % below the new mark 17.98: none
+    for (peak, slide), gains in steps:
+        inc(np.array([0.5]), FakeRun(peak, slide))
+        assert inc.gains == gains, (peak, slide)
+    assert inc.best[0][3] == 17.97  # the best point is still the best one seen
+
+
+@pytest.mark.parametrize("gaining", [False, True])
+def test_the_stall_watch_stops_ipopt_after_the_stall_iterations(gaining):
+    """Without a gain IPOPT stops after exactly STALL_ITERATIONS iterations (its status:
+    a user's stop, reported as Stalled); with a gain at every iteration it converges."""
+    import casadi as ca
+
+    from anchorsim.optimize.nlp import STALL_ITERATIONS, _StallWatch
+
+    class Incumbent:
+        count = 0
+
+        @property
+        def gains(self):  # a new gain whenever asked, or never one
+            self.count += gaining
+            return self.count
+
+    watch = _StallWatch(Incumbent(), 2, 0)
+    x = ca.MX.sym("x", 2)
+    f = (1 - x[0]) ** 2 + 100 * (x[1] - x[0] ** 2) ** 2  # Rosenbrock's: ~20 iterations
+    solver = ca.nlpsol("s", "ipopt", {"x": x, "f": f},
+                       {"iteration_callback": watch, "ipopt.print_level": 0, "ipopt.sb": "yes",
+                        "print_time": False, "error_on_fail": False})
+    solver(x0=[-1.2, 1.0])
+    stats = solver.stats()
+    if gaining:
+        assert stats["return_status"] == "Solve_Succeeded" and not watch.stalled
+        assert stats["iter_count"] > STALL_ITERATIONS
+    else:
+        assert stats["return_status"] == "User_Requested_Stop" and watch.stalled
+        assert stats["iter_count"] == STALL_ITERATIONS
+
+
 @pytest.mark.slow
 def test_timing_optimum_lowers_the_peak_and_keeps_the_machine_limits(tmp_path):
     """Timing only (pre-tension fixed): the best plan found is gentler than the baseline,
