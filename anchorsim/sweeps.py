@@ -56,12 +56,18 @@ MAX_POINTS = 100_000
 # event-loop ticks and memory and system monitors once a second (20-500 ms): on 2 cores
 # they made each point 30-40 % slower than in a plain process (tried: an 11-point slope
 # sweep's points took 4.05-4.45 s of worker time against 3.1 s serially; with these,
-# 3.4-3.6 s; benchmarks/risk.py's 1,000 samples 209 s without, 186-189 s with).
+# 3.4-3.6 s; benchmarks/risk.py's 1,000 samples 209 s without, 186-189 s with). Nor
+# does a worker get Dask's MALLOC_TRIM_THRESHOLD_=65536: setting it turns off glibc's
+# adaptive mmap threshold, so every run's large arrays came from fresh, zeroed pages (the
+# same 11 points in one plain process: 3.70-3.78 s without it, 4.08-4.27 s with it).
+# The thread limits stay (one thread per worker process).
 WORKER_CONFIG = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "1s",
     "distributed.worker.memory.monitor-interval": "1s",
     "distributed.admin.system-monitor.interval": "1s",
+    "distributed.nanny.pre-spawn-environ": {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1,
+                                            "OPENBLAS_NUM_THREADS": 1},
 }
 
 

@@ -134,3 +134,22 @@ def test_a_corrupt_sweep_folder_is_an_input_error_saying_what_to_do(tmp_path, da
     assert main(args) == EXIT_INPUT
     err = capsys.readouterr().err
     assert "remove the folder or choose another --out" in err and "Traceback" not in err
+
+
+def test_local_workers_keep_glibcs_adaptive_malloc_and_one_thread():
+    """Dask's nanny sets MALLOC_TRIM_THRESHOLD_ in its workers, which turns off glibc's
+    adaptive mmap threshold (every run's large arrays then come from fresh pages: 10-13 %
+    per sweep point, the note in sweeps.WORKER_CONFIG); the sweeps' workers are started
+    without it, with one thread each."""
+    import logging
+    import os
+
+    import dask
+    from dask.distributed import Client, LocalCluster
+
+    with dask.config.set(sw.WORKER_CONFIG), LocalCluster(
+            n_workers=1, threads_per_worker=1, dashboard_address=None,
+            silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+        env = next(iter(client.run(os.environ.copy).values()))
+    assert "MALLOC_TRIM_THRESHOLD_" not in env or "MALLOC_TRIM_THRESHOLD_" in os.environ
+    assert env["OMP_NUM_THREADS"] == env["OPENBLAS_NUM_THREADS"] == "1"
