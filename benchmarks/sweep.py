@@ -54,8 +54,9 @@ def main() -> None:
         futs = [client.submit(run_point, params, plan, {"slope_percent": s}, DT, JUDGED,
                               pure=False) for s in axis.values]
         t0 = time.perf_counter()
-        client.gather(futs)
+        rows = client.gather(futs)
         t_dask_warm = time.perf_counter() - t0
+    in_workers = sum(r["elapsed_s"] for r in rows)
 
     assert (parallel.table["rope_tension_max_kN"].to_numpy()
             == serial.table["rope_tension_max_kN"].to_numpy()).all()
@@ -72,6 +73,9 @@ def main() -> None:
           f"{t_serial / t_dask_warm:.2f}x, efficiency {t_serial / t_dask_warm / 2:.0%} "
           "(target >= 1.8x); against the points' own serial time (the warm run does not "
           f"do the sweep's own work): {simulated / t_dask_warm:.2f}x")
+    print(f"the points' own time in the warm workers: {in_workers:.2f} s against "
+          f"{simulated:.2f} s serially ({in_workers / simulated - 1:+.0%} per point); the "
+          f"longest point {serial.table['elapsed_s'].max():.2f} s")
 
 
 if __name__ == "__main__":
