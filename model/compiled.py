@@ -28,6 +28,7 @@ import shutil
 import stat
 import subprocess
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -143,12 +144,43 @@ def _usable_cache() -> Path:
     else:
         why = trusted(folder)
         if why is None:
+            _remove_stale_temporaries(folder)
             return folder
         why = f"will not load compiled code from {folder}: {why}"
     fallback = _private_cache()
     log.warning("%s; compiling into the private folder %s for this run (set ANCHORSIM_CACHE "
                 "to a folder only you can write to keep compiled models)", why, fallback)
     return fallback
+
+
+STALE_TMP_S = 24 * 3600.0  # a temporary whose writer's pid runs again is stale after this
+
+
+@functools.cache
+def _remove_stale_temporaries(folder: Path) -> None:
+    """Once per process and folder: remove what writers killed mid-write left
+    (``NAME.PID.tmp``, written before an atomic rename), i.e. those whose process is gone,
+    or which are older than ``STALE_TMP_S`` (its pid may be another's by now)."""
+    now = time.time()
+    for tmp in folder.glob("*.tmp"):
+        pid = tmp.suffixes[-2][1:] if len(tmp.suffixes) >= 2 else ""
+        if not pid.isdigit() or int(pid) == os.getpid():
+            continue
+        try:
+            st = tmp.lstat()
+            if not stat.S_ISREG(st.st_mode) or st.st_uid != os.geteuid():
+                continue
+            alive = True
+            try:
+                os.kill(int(pid), 0)
+            except ProcessLookupError:
+                alive = False
+            except PermissionError:  # another user's process: alive
+                pass
+            if not alive or now - st.st_mtime > STALE_TMP_S:
+                tmp.unlink()
+        except OSError:  # gone meanwhile, or not ours to remove: leave it
+            continue
 
 
 def _edit_source(src: Path) -> None:

@@ -6,7 +6,9 @@ import logging
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
+import time
 from pathlib import Path
 
 import casadi as ca
@@ -138,3 +140,26 @@ def test_a_cache_reached_through_a_link_is_judged_by_its_real_folders(tmp_path, 
         folder = compiled._usable_cache()
     assert folder != link and "writable by others" in caplog.text
     compiled._private_cache.cache_clear()
+
+
+def test_a_writers_leftover_temporaries_are_removed_once_it_is_gone(tmp_path, monkeypatch):
+    """A process killed mid-write leaves NAME.PID.tmp; the next process to use the cache
+    removes those whose writer is gone (or which are a day old), and nothing else."""
+    cache = tmp_path / "cache"
+    cache.mkdir(mode=0o700)
+    monkeypatch.setenv("ANCHORSIM_CACHE", str(cache))
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    gone = cache / f"rk4-block_abc.{dead.pid}.tmp"
+    alive = cache / f"rk4-block_abc.{os.getppid()}.tmp"  # a running writer's
+    old = cache / f"model_abc.{os.getppid()}.tmp"
+    keep = [cache / "model_abc.pickle", cache / "notes.tmp", alive]
+    for path in (gone, old, *keep):
+        path.write_bytes(b"x")
+    day_ago = time.time() - compiled.STALE_TMP_S - 60
+    os.utime(old, (day_ago, day_ago))
+    compiled._remove_stale_temporaries.cache_clear()
+    assert compiled._usable_cache() == cache
+    assert not gone.exists() and not old.exists()
+    assert all(p.exists() for p in keep)
+    compiled._remove_stale_temporaries.cache_clear()
