@@ -260,9 +260,12 @@ def _first_block_in_new_process() -> float:
         "    print(time.perf_counter() - t0 + float(sys.argv[1])); raise Stop\n"
         "try:\n    simulate(progress=p)\nexcept Stop:\n    pass\n"
     )
+    # Python's own bytecode cache counts as cached too: a shell that turns it off
+    # (PYTHONDONTWRITEBYTECODE) would add the compile of every imported module (~70 ms).
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     t_start = time.perf_counter()
     r = subprocess.run([sys.executable, "-c", code, "0"], capture_output=True, text=True,
-                       env=os.environ, check=True)
+                       env=env, check=True)
     wall = time.perf_counter() - t_start
     inside = float(r.stdout.strip().splitlines()[-1])
     return max(wall - (wall - inside), inside)  # process start -> first block
