@@ -641,7 +641,9 @@ def envelope(config: str | None, plan_name: str, slopes: str,
 @click.option("--pretension-only", is_flag=True, help="Keep the baseline timing.")
 @click.option("--timing-only", is_flag=True, help="Keep the site's pre-tension.")
 @click.option("--max-iter", type=click.IntRange(min=1), default=30, show_default=True,
-              metavar="N", help="IPOPT iteration limit per start (two starts with timing).")
+              metavar="N", help="IPOPT iteration limit per start (two starts with timing); "
+                                "a start also ends once its best point has not improved for "
+                                "8 iterations (the stall rule).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               default=None, metavar="DIR",
               help="Folder for optimum.json, plan.json, plan.csv and the plots (default: a "

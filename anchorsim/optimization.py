@@ -368,8 +368,8 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
                          "wheel loads by less than the re-simulation's resolution")
     return {
         # "optimal": IPOPT converged; "feasible": every requirement holds at the best point
-        # found, but the stall rule or the iteration limit came first (a lower peak may
-        # exist).
+        # found, but IPOPT ended without converging (the stall rule, the iteration limit
+        # or another of its endings: a lower peak may exist).
         "status": ("infeasible" if diagnosis else "optimal" if opt.converged else "feasible"),
         "feasible": not diagnosis,
         "diagnosis": diagnosis,
@@ -398,9 +398,10 @@ def optimum_record(site: Site, opt: Optimum, check: SimulationResult,
                                         "min_wheel_load_kN")},
         "links": links,
         "solver": {
+            # per start, IPOPT's return status, or "Stalled": its best point gained less
+            # than stall_rule's tolerances for stall_iterations iterations in a row, and the
+            # start ended there
             "ipopt_status": opt.status, "success": opt.success, "iterations": opt.iterations,
-            # a start's status "Stalled": its best point gained less than these for
-            # stall_iterations IPOPT iterations in a row, and the start ended there
             "stall_rule": {"stall_iterations": STALL_ITERATIONS,
                            "peak_relative": STALL_PEAK_REL,
                            "scaled_violation": STALL_VIOLATION},

@@ -60,14 +60,15 @@ MAX_POINTS = 100_000
 # does a worker get Dask's MALLOC_TRIM_THRESHOLD_=65536: setting it turns off glibc's
 # adaptive mmap threshold, so every run's large arrays came from fresh, zeroed pages (the
 # same 11 points in one plain process: 3.70-3.78 s without it, 4.08-4.27 s with it).
-# The thread limits stay (one thread per worker process).
+# Dask's other settings (one thread per worker process) stay; a MALLOC_TRIM_THRESHOLD_ in
+# this process's own environment is inherited as ever. (Workers of a ``--scheduler``
+# cluster are started by whoever runs it, with that cluster's settings.)
 WORKER_CONFIG = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "1s",
     "distributed.worker.memory.monitor-interval": "1s",
     "distributed.admin.system-monitor.interval": "1s",
-    "distributed.nanny.pre-spawn-environ": {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1,
-                                            "OPENBLAS_NUM_THREADS": 1},
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,  # None: unset
 }
 
 

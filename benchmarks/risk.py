@@ -1,6 +1,7 @@
 """Benchmark: `anchorsim risk` on the paper-fit baseline site with the default
 uncertainty set, N samples on 2 local Dask workers (cluster start-up included), against
-the same samples' serial cost measured on the first 20 in this process.
+the same samples' serial cost measured on the first 20 in this process (after 10 others
+to warm it up).
 
 Prints the wall time, runs per second, the parallel efficiency and P(unsafe), P(tip-over).
 Run: ``.venv/bin/python benchmarks/risk.py [--samples 1000]`` (about 6 minutes for 1,000
@@ -31,6 +32,11 @@ def main() -> None:
         run = load_run_config(str(site))
     plan = plan_of("paper")
     horizon = command_horizon(run, plan=plan)
+    # Warm up first (the model, its statics systems per contact pattern, the compiled
+    # step): the serial reference is the runs' own cost, as the workers' is after their
+    # first samples.
+    run_risk(run.params, plan, run.uncertain, samples=10, seed=1, duration=horizon,
+             plots=False)
     t0 = time.perf_counter()
     serial = run_risk(run.params, plan, run.uncertain, samples=20, seed=0,
                       duration=horizon, plots=False)
@@ -46,7 +52,7 @@ def main() -> None:
     p, tip = res.probabilities["unsafe"], res.probabilities["tip_over"]
     print(f"risk on paper-fit's baseline site with the default uncertainty set "
           f"({len(run.uncertain)} inputs), {n} samples, seed 0")
-    print(f"serial, the first 20 samples in this process: {serial_s:.1f} s -> "
+    print(f"serial, the first 20 samples in this process (warmed up): {serial_s:.1f} s -> "
           f"{per_run:.3f} s per judged run ({1 / per_run:.2f} runs/s on one core); the same "
           f"numbers as the parallel run's first 20: {bool(same)}")
     print(f"Dask, {args.workers} workers (cluster start included): {wall:.1f} s -> "

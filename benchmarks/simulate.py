@@ -119,8 +119,8 @@ def main() -> None:
     print(f"baseline: {T_END} s of operation at dt = {DT * 1e3:g} ms ({N} RK4 steps), "
           f"parameter set 'paper', plan 'paper'")
     print(f"build + compile (fresh cache): {compile_s:.2f} s; load when cached: {cached_s:.2f} s")
-    print(f"new process to its first simulated block (cached, fastest of 3): "
-          f"{first_block:.2f} s (target < 0.5 s)")
+    print(f"new process (the interpreter's start included) to its first simulated block "
+          f"(cached, fastest of 3): {first_block:.2f} s (target < 0.5 s)")
     print(f"run: {run_s:.3f} s (fastest of 5) -> real-time factor {T_END / run_s:.1f}x "
           f"(target >= 100x, i.e. <= {T_END / 100:.3f} s); per step {run_s / N * 1e6:.1f} us")
     print(f"whole simulate() call (statics, modes, inputs, outputs): {whole_s:.3f} s -> "
@@ -252,23 +252,31 @@ int main(void) {{
 
 
 def _first_block_in_new_process() -> float:
+    """Seconds from starting a new interpreter to its first simulated block (read when
+    the child reports the block, before it exits)."""
     code = (
-        "import time, sys; t0 = time.perf_counter()\n"
         "from anchorsim.model.simulation import simulate\n"
         "class Stop(Exception): pass\n"
         "def p(done, total):\n"
-        "    print(time.perf_counter() - t0 + float(sys.argv[1])); raise Stop\n"
+        "    print('block', flush=True); raise Stop\n"
         "try:\n    simulate(progress=p)\nexcept Stop:\n    pass\n"
     )
     # Python's own bytecode cache counts as cached too: a shell that turns it off
     # (PYTHONDONTWRITEBYTECODE) would add the compile of every imported module (~70 ms).
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     t_start = time.perf_counter()
-    r = subprocess.run([sys.executable, "-c", code, "0"], capture_output=True, text=True,
-                       env=env, check=True)
-    wall = time.perf_counter() - t_start
-    inside = float(r.stdout.strip().splitlines()[-1])
-    return max(wall - (wall - inside), inside)  # process start -> first block
+    with subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
+                          env=env) as proc:
+        for line in proc.stdout:
+            if line.strip() == "block":
+                elapsed = time.perf_counter() - t_start
+                break
+        else:
+            raise RuntimeError("the child simulated no block")
+        proc.stdout.read()
+    if proc.returncode:
+        raise RuntimeError(f"the child failed (exit code {proc.returncode})")
+    return elapsed
 
 
 def _solve_ivp(model, init, k, inputs, X_ref):

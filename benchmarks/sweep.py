@@ -73,9 +73,22 @@ def main() -> None:
           f"{t_serial / t_dask_warm:.2f}x, efficiency {t_serial / t_dask_warm / 2:.0%} "
           "(target >= 1.8x); against the points' own serial time (the warm run does not "
           f"do the sweep's own work): {simulated / t_dask_warm:.2f}x")
+    own = serial.table["elapsed_s"].to_list()
+    in_order, longest_first = _makespan(own, 2), _makespan(sorted(own, reverse=True), 2)
     print(f"the points' own time in the warm workers: {in_workers:.2f} s against "
           f"{simulated:.2f} s serially ({in_workers / simulated - 1:+.0%} per point); the "
-          f"longest point {serial.table['elapsed_s'].max():.2f} s")
+          f"points take {min(own):.2f}-{max(own):.2f} s each: handed out in order to 2 "
+          f"workers they could end at best after {in_order:.2f} s "
+          f"({simulated / in_order:.2f}x), longest first {longest_first:.2f} s "
+          f"({simulated / longest_first:.2f}x; a point's length is known only once it ran)")
+
+
+def _makespan(durations: list[float], workers: int) -> float:
+    """When ``durations``, each handed in turn to the first free of ``workers``, end."""
+    free = [0.0] * workers
+    for d in durations:
+        free[free.index(min(free))] += d
+    return max(free)
 
 
 if __name__ == "__main__":

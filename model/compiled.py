@@ -24,6 +24,7 @@ import hashlib
 import logging
 import os
 import platform
+import re
 import shutil
 import stat
 import subprocess
@@ -153,34 +154,44 @@ def _usable_cache() -> Path:
     return fallback
 
 
-STALE_TMP_S = 24 * 3600.0  # a temporary whose writer's pid runs again is stale after this
+STALE_TMP_S = 24 * 3600.0  # a temporary is stale after this, whoever wrote it
+DEAD_WRITER_TMP_S = 600.0  # ... and after this if its pid is gone here (a compile or a
+# pickle takes well under a minute; a writer on another host sharing the cache, or in
+# another pid namespace, looks gone from here)
+_TMP_NAME = re.compile(r"[A-Za-z0-9_.-]+_[0-9a-f]{16,64}\.([0-9]{1,10})\.tmp")
 
 
 @functools.cache
 def _remove_stale_temporaries(folder: Path) -> None:
-    """Once per process and folder: remove what writers killed mid-write left
-    (``NAME.PID.tmp``, written before an atomic rename), i.e. those whose process is gone,
-    or which are older than ``STALE_TMP_S`` (its pid may be another's by now)."""
+    """Once per process and folder: remove what writers killed mid-write left (the
+    ``NAME_KEY.PID.tmp`` of ``_build_library`` and ``build_cache.cached_build``, written
+    before an atomic rename): regular files of this user, older than
+    ``DEAD_WRITER_TMP_S`` with their pid gone, or older than ``STALE_TMP_S``."""
     now = time.time()
     for tmp in folder.glob("*.tmp"):
-        pid = tmp.suffixes[-2][1:] if len(tmp.suffixes) >= 2 else ""
-        if not pid.isdigit() or int(pid) == os.getpid():
+        match = _TMP_NAME.fullmatch(tmp.name)
+        if match is None or int(match[1]) == os.getpid():
             continue
         try:
             st = tmp.lstat()
             if not stat.S_ISREG(st.st_mode) or st.st_uid != os.geteuid():
                 continue
-            alive = True
-            try:
-                os.kill(int(pid), 0)
-            except ProcessLookupError:
-                alive = False
-            except PermissionError:  # another user's process: alive
-                pass
-            if not alive or now - st.st_mtime > STALE_TMP_S:
+            age = now - st.st_mtime
+            if age > STALE_TMP_S or (age > DEAD_WRITER_TMP_S and not _alive(int(match[1]))):
                 tmp.unlink()
-        except OSError:  # gone meanwhile, or not ours to remove: leave it
+        except (OSError, ValueError, OverflowError):  # gone meanwhile, or not ours: leave it
             continue
+
+
+def _alive(pid: int) -> bool:
+    """Whether a process ``pid`` runs here (another user's counts)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True
+    return True
 
 
 def _edit_source(src: Path) -> None:

@@ -13,8 +13,9 @@ site's cycles there and back (``site_horizon``). IPOPT with a
 limited-memory Hessian, from two starts; the answer is the best point any simulation saw.
 A start ends at IPOPT's convergence, at the iteration limit, or once its best point has
 stopped improving (``STALL_ITERATIONS``: the sharp smooth maximum and the friction make
-the measures rough, and on the example sites IPOPT went on 22-24 iterations past its best
-point without finding a better one).
+the measures rough; on the example sites the winning starts' best points came at
+iteration 6-8, and IPOPT went on 22-24 iterations without a better one:
+``benchmarks/optimizer_trace.py``).
 """
 
 from __future__ import annotations
@@ -163,6 +164,11 @@ class _Incumbent:
             if self._mark is None or _gain(self._mark, sc):
                 self._mark = sc
                 self.gains += 1
+            elif _gain(sc, self._mark):
+                # Better in the ranking's first entries, but worse by more than a tolerance
+                # in a later one than the mark (e.g. margins a little better, the summed
+                # violation much worse): measure the next gains from here, counting none.
+                self._mark = sc
 
 
 def _gain(old: tuple, new: tuple) -> bool:
@@ -180,13 +186,21 @@ def _gain(old: tuple, new: tuple) -> bool:
 
 class _StallWatch(ca.Callback):
     """IPOPT's iteration callback: ends the solve (``stalled``) once the incumbent has
-    had no gain (``_Incumbent.gains``) for ``STALL_ITERATIONS`` iterations in a row."""
+    had no gain (``_Incumbent.gains``) for ``STALL_ITERATIONS`` iterations in a row.
+
+    IPOPT also calls it on entering and leaving its restoration phase, at the same
+    iterate: a call at the iterate of the one before does not count. CasADi swallows an
+    exception raised here (IPOPT then just stops), so a Ctrl-C that lands here is kept
+    in ``interrupted`` for the NLP to raise after the solve. A start stopped at the
+    iterate where IPOPT would have converged is reported Stalled, not converged."""
 
     def __init__(self, incumbent: _Incumbent, nx: int, ng: int) -> None:
         ca.Callback.__init__(self)
         self.incumbent, self.nx, self.ng = incumbent, nx, ng
         self.stalled = False
+        self.interrupted = False
         self._gains, self._since = -1, 0
+        self._x: np.ndarray | None = None
         self.construct("stall_watch", {})
 
     def get_n_in(self) -> int:
@@ -207,12 +221,18 @@ class _StallWatch(ca.Callback):
         return ca.Sparsity.dense(n, 1)
 
     def eval(self, arg: list) -> list:
-        if self.incumbent.gains != self._gains:
-            self._gains, self._since = self.incumbent.gains, 0
-        else:
-            self._since += 1
-        self.stalled = self._since >= STALL_ITERATIONS
-        return [1 if self.stalled else 0]  # non-zero: IPOPT stops (User_Requested_Stop)
+        try:
+            x = np.asarray(arg[0], dtype=float).ravel()
+            if self.incumbent.gains != self._gains:
+                self._gains, self._since = self.incumbent.gains, 0
+            elif self._x is None or not np.array_equal(x, self._x):
+                self._since += 1
+            self._x = x
+            self.stalled = self._since >= STALL_ITERATIONS
+        except KeyboardInterrupt:
+            self.interrupted = True
+        # non-zero: IPOPT stops (User_Requested_Stop)
+        return [1 if self.stalled or self.interrupted else 0]
 
 
 @dataclass
@@ -223,7 +243,7 @@ class Optimum:
     measures: dict[str, float]
     baseline_measures: dict[str, float]
     success: bool  # every requirement holds at the point returned
-    status: str  # IPOPT's return status, per start
+    status: str  # IPOPT's return status per start, or STALLED (the stall rule ended it)
     iterations: int
     wall_time_s: float
     simulations: int
@@ -416,8 +436,8 @@ def _solve_start(pb: _Problem, which: int, max_iter: int, progress: Any = None
     x0 = lay.start if which == 0 else screened_start(pb.site, lay, sim, incumbent,
                                                      (pb.need, pb.limit))
     solver(x0=x0, lbx=lay.lower, ubx=lay.upper, lbg=pb.lbg, ubg=pb.ubg)
-    if sim.interrupted:  # Ctrl-C inside IPOPT: stop here, not after the next start
-        raise KeyboardInterrupt
+    if sim.interrupted or watch.interrupted:  # Ctrl-C inside IPOPT: stop here, not
+        raise KeyboardInterrupt                # after the next start
     stats = solver.stats()
     status = STALLED if watch.stalled else str(stats["return_status"])
     return _StartResult(incumbent.best, [status],

@@ -143,23 +143,32 @@ def test_a_cache_reached_through_a_link_is_judged_by_its_real_folders(tmp_path, 
 
 
 def test_a_writers_leftover_temporaries_are_removed_once_it_is_gone(tmp_path, monkeypatch):
-    """A process killed mid-write leaves NAME.PID.tmp; the next process to use the cache
-    removes those whose writer is gone (or which are a day old), and nothing else."""
+    """A process killed mid-write leaves NAME_KEY.PID.tmp; the next process to use the
+    cache removes those whose writer is gone (after 10 minutes: a writer on another host
+    looks gone from here) or which are a day old, and nothing else: not a fresh one, not a
+    live writer's, not a file or a link of another name, not an odd pid."""
     cache = tmp_path / "cache"
     cache.mkdir(mode=0o700)
     monkeypatch.setenv("ANCHORSIM_CACHE", str(cache))
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
-    gone = cache / f"rk4-block_abc.{dead.pid}.tmp"
-    alive = cache / f"rk4-block_abc.{os.getppid()}.tmp"  # a running writer's
-    old = cache / f"model_abc.{os.getppid()}.tmp"
-    keep = [cache / "model_abc.pickle", cache / "notes.tmp", alive]
-    for path in (gone, old, *keep):
+    key = "0123456789abcdef0123"
+    gone = cache / f"rk4-block_{key}.{dead.pid}.tmp"
+    old = cache / f"harvester-model_{key}.{os.getppid()}.tmp"  # a day old, pid alive
+    fresh_gone = cache / f"optimiser_{key}.{dead.pid}.tmp"  # its writer may be elsewhere
+    alive = cache / f"rk4-block_{key}.{os.getppid()}.tmp"
+    huge = cache / f"rk4-block_{key}.9999999999.tmp"
+    others = [cache / f"model_{key}.pickle", cache / "report.2024.tmp", cache / "notes.tmp"]
+    for path in (gone, old, fresh_gone, alive, huge, *others):
         path.write_bytes(b"x")
-    day_ago = time.time() - compiled.STALE_TMP_S - 60
-    os.utime(old, (day_ago, day_ago))
+    link = cache / f"link_{key}.{dead.pid}.tmp"
+    link.symlink_to(others[0])
+    for path, age in ((gone, compiled.DEAD_WRITER_TMP_S), (old, compiled.STALE_TMP_S),
+                      (huge, compiled.DEAD_WRITER_TMP_S), (others[1], compiled.STALE_TMP_S)):
+        then = time.time() - age - 60
+        os.utime(path, (then, then))
     compiled._remove_stale_temporaries.cache_clear()
     assert compiled._usable_cache() == cache
     assert not gone.exists() and not old.exists()
-    assert all(p.exists() for p in keep)
+    assert all(p.exists() for p in (fresh_gone, alive, huge, *others)) and link.is_symlink()
     compiled._remove_stale_temporaries.cache_clear()

@@ -328,6 +328,17 @@ def test_the_stall_rule_counts_only_gains_beyond_its_tolerances():
         inc(np.array([0.5]), FakeRun(peak, slide))
         assert inc.gains == gains, (peak, slide)
     assert inc.best[0][3] == 17.97  # the best point is still the best one seen
+    # Better first in the ranking (the margins' violation 1e-4 lower: a new best point),
+    # but far worse in a later entry than the mark: no gain, and the next gains are
+    # measured from that point, not from the mark it is worse than.
+    ranked = _Incumbent(ca.Function("a", [z], [z]), np.array([-np.inf]), np.array([1.0]),
+                        np.array([1.0]))
+    scores = iter([(True, 0.5, 1.0, 20.0), (True, 0.4999, 2.0, 20.0),
+                   (True, 0.4998, 1.95, 20.0)])
+    ranked.score = lambda z, run: (next(scores), np.zeros(1))
+    for gains in (1, 1, 2):
+        ranked(np.array([0.5]), None)
+        assert ranked.gains == gains
 
 
 @pytest.mark.parametrize("gaining", [False, True])
@@ -360,6 +371,28 @@ def test_the_stall_watch_stops_ipopt_after_the_stall_iterations(gaining):
     else:
         assert stats["return_status"] == "User_Requested_Stop" and watch.stalled
         assert stats["iter_count"] == STALL_ITERATIONS
+
+
+def test_a_ctrl_c_in_the_stall_watch_is_not_lost():
+    """CasADi swallows an exception raised in an iteration callback (IPOPT just stops):
+    the watch keeps the Ctrl-C for the NLP to raise after the solve."""
+    import casadi as ca
+
+    from anchorsim.optimize.nlp import _StallWatch
+
+    class Interrupted:
+        @property
+        def gains(self):
+            raise KeyboardInterrupt
+
+    watch = _StallWatch(Interrupted(), 2, 0)
+    x = ca.MX.sym("x", 2)
+    solver = ca.nlpsol("s", "ipopt", {"x": x, "f": (1 - x[0]) ** 2 + (x[1] - 2) ** 2},
+                       {"iteration_callback": watch, "ipopt.print_level": 0, "ipopt.sb": "yes",
+                        "print_time": False, "error_on_fail": False})
+    solver(x0=[-1.2, 1.0])
+    assert watch.interrupted and not watch.stalled
+    assert solver.stats()["return_status"] == "User_Requested_Stop"
 
 
 @pytest.mark.slow

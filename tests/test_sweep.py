@@ -140,16 +140,28 @@ def test_local_workers_keep_glibcs_adaptive_malloc_and_one_thread():
     """Dask's nanny sets MALLOC_TRIM_THRESHOLD_ in its workers, which turns off glibc's
     adaptive mmap threshold (every run's large arrays then come from fresh pages: 10-13 %
     per sweep point, the note in sweeps.WORKER_CONFIG); the sweeps' workers are started
-    without it, with one thread each."""
-    import logging
-    import os
+    without it, with one thread each. In a fresh interpreter: the nanny also writes what
+    it sets into its own process's environment, so an earlier cluster of this one's would
+    hide the difference."""
+    import subprocess
+    import sys
 
-    import dask
-    from dask.distributed import Client, LocalCluster
-
-    with dask.config.set(sw.WORKER_CONFIG), LocalCluster(
-            n_workers=1, threads_per_worker=1, dashboard_address=None,
-            silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
-        env = next(iter(client.run(os.environ.copy).values()))
-    assert "MALLOC_TRIM_THRESHOLD_" not in env or "MALLOC_TRIM_THRESHOLD_" in os.environ
-    assert env["OMP_NUM_THREADS"] == env["OPENBLAS_NUM_THREADS"] == "1"
+    code = (
+        "import json, logging, os\n"
+        "import dask\n"
+        "from dask.distributed import Client, LocalCluster\n"
+        "from anchorsim.sweeps import WORKER_CONFIG\n"
+        "os.environ.pop('MALLOC_TRIM_THRESHOLD_', None)\n"
+        "if __name__ == '__main__':\n"
+        "    with dask.config.set(WORKER_CONFIG), LocalCluster(n_workers=1,\n"
+        "            threads_per_worker=1, dashboard_address=None,\n"
+        "            silence_logs=logging.ERROR) as cluster, Client(cluster) as client:\n"
+        "        env = next(iter(client.run(os.environ.copy).values()))\n"
+        "    print(json.dumps({k: env.get(k) for k in ('MALLOC_TRIM_THRESHOLD_',\n"
+        "                      'OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS')}))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, check=True).stdout
+    env = json.loads(out.strip().splitlines()[-1])
+    assert env == {"MALLOC_TRIM_THRESHOLD_": None, "OMP_NUM_THREADS": "1",
+                   "OPENBLAS_NUM_THREADS": "1"}
