@@ -52,12 +52,16 @@ def main() -> None:
     p, tip = res.probabilities["unsafe"], res.probabilities["tip_over"]
     print(f"risk on paper-fit's baseline site with the default uncertainty set "
           f"({len(run.uncertain)} inputs), {n} samples, seed 0")
+    own = float(serial.table["elapsed_s"].mean())  # a sample's own run, without the
+    in_workers = float(res.table["elapsed_s"].mean())  # command's fixed work
     print(f"serial, the first 20 samples in this process (warmed up): {serial_s:.1f} s -> "
-          f"{per_run:.3f} s per judged run ({1 / per_run:.2f} runs/s on one core); the same "
+          f"{per_run:.3f} s per sample with the command's own work (its statistics), "
+          f"{own:.3f} s per judged run alone ({1 / own:.2f} runs/s on one core); the same "
           f"numbers as the parallel run's first 20: {bool(same)}")
     print(f"Dask, {args.workers} workers (cluster start included): {wall:.1f} s -> "
-          f"{n / wall:.2f} runs/s; {per_run * n / wall:.2f}x the serial rate "
-          f"(efficiency {per_run * n / wall / args.workers:.0%})")
+          f"{n / wall:.2f} runs/s; {own * n / wall:.2f}x the serial runs' own rate "
+          f"(efficiency {own * n / wall / args.workers:.0%}); a run in a worker "
+          f"{in_workers:.3f} s ({in_workers / own - 1:+.0%})")
     print(f"P(unsafe) {p['p']:.3f} [{p['low']:.3f}, {p['high']:.3f}]; P(tip-over) "
           f"{tip['p']:.3f} [{tip['low']:.3f}, {tip['high']:.3f}]; not computed "
           f"{res.summary['not_computed']}")
