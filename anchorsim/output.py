@@ -409,6 +409,27 @@ def config_toml(params: Any, tables: dict[str, dict[str, Any]], comment: str) ->
     return "\n".join(lines) + "\n"
 
 
+CSV_FLOAT_FORMAT = "%.9g"
+
+
+def csv_text(df: Any, header: bool) -> str:
+    """``df.to_csv(index=False, float_format=CSV_FLOAT_FORMAT, header=header)``, the same
+    text; a table of finite-or-infinite floats only is formatted a row at a time (pandas
+    formats every value through Python: 4-5x slower, the bulk of a simulate command's
+    writing), anything else by pandas itself."""
+    import numpy as np
+
+    if not all(dt == np.float64 for dt in df.dtypes):
+        return df.to_csv(index=False, float_format=CSV_FLOAT_FORMAT, header=header)
+    values = df.to_numpy(dtype=float)
+    if np.isnan(values).any():  # pandas writes NaN as an empty field
+        return df.to_csv(index=False, float_format=CSV_FLOAT_FORMAT, header=header)
+    head = df.iloc[:0].to_csv(index=False) if header else ""  # its quoting of names
+    row = ",".join([CSV_FLOAT_FORMAT] * values.shape[1])
+    body = "".join(row % tuple(r) + os.linesep for r in values.tolist())
+    return head + body
+
+
 class TimeseriesWriter:
     """A run's time series written as it is computed: ``timeseries.parquet`` (every row,
     one row group per piece) and ``timeseries.csv`` (every ``csv_every``-th row of the
@@ -430,8 +451,8 @@ class TimeseriesWriter:
         self._parquet.write_table(table)
         first = (-self.rows) % self.csv_every  # the piece's first row on the csv grid
         part = df.iloc[first :: self.csv_every]
-        part.to_csv(self.folder / "timeseries.csv", mode="a", header=self.rows == 0,
-                    index=False, float_format="%.9g")
+        with (self.folder / "timeseries.csv").open("a", encoding="utf-8", newline="") as f:
+            f.write(csv_text(part, header=self.rows == 0))
         self.rows += len(df)
         self.csv_rows += len(part)
 

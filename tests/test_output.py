@@ -5,6 +5,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from anchorsim.cli import EXIT_INPUT, EXIT_OK, main
 from anchorsim.output import YOUNG_S, atomic_output_dir
 
@@ -56,3 +58,27 @@ def test_sigterm_during_writing_leaves_no_temporary(tmp_path):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True)
     assert r.returncode == 143
     assert list(tmp_path.iterdir()) == []  # no result, no temporary
+
+
+@pytest.mark.parametrize("header", [True, False])
+def test_the_time_series_csv_is_pandas_text_byte_for_byte(header):
+    """``output.csv_text`` formats all-float tables a row at a time: the same bytes as
+    pandas' ``to_csv`` (infinities, -0, the smallest and largest numbers, a name that
+    needs quoting), and pandas itself where a field is NaN or a column is not a float."""
+    import numpy as np
+    import pandas as pd
+
+    from anchorsim.output import CSV_FLOAT_FORMAT, csv_text
+
+    rng = np.random.default_rng(3)
+    values = rng.normal(size=(200, 6)) * 10.0 ** rng.integers(-12, 12, size=(200, 6))
+    values[0, :] = [np.inf, -np.inf, -0.0, 5e-324, 1.7976931348623157e308, 1 / 3]
+    frames = [pd.DataFrame(values, columns=["time_s", "a,b", 'q"uote', "x", "y", "z"])]
+    frames.append(frames[0].iloc[:0])  # no rows
+    with_nan = frames[0].copy()
+    with_nan.iloc[5, 2] = np.nan  # written as an empty field
+    with_int = frames[0].copy()
+    with_int["cycle"] = np.arange(200)
+    for df in (*frames, with_nan, with_int):
+        assert csv_text(df, header) == df.to_csv(index=False, float_format=CSV_FLOAT_FORMAT,
+                                                 header=header)
