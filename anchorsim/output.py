@@ -419,10 +419,8 @@ def csv_text(df: Any, header: bool) -> str:
     writing), anything else by pandas itself."""
     import numpy as np
 
-    if not all(dt == np.float64 for dt in df.dtypes):
-        return df.to_csv(index=False, float_format=CSV_FLOAT_FORMAT, header=header)
-    values = df.to_numpy(dtype=float)
-    if np.isnan(values).any():  # pandas writes NaN as an empty field
+    values = df.to_numpy(dtype=float) if all(dt == np.float64 for dt in df.dtypes) else None
+    if values is None or np.isnan(values).any():  # pandas writes NaN as an empty field
         return df.to_csv(index=False, float_format=CSV_FLOAT_FORMAT, header=header)
     head = df.iloc[:0].to_csv(index=False) if header else ""  # its quoting of names
     row = ",".join([CSV_FLOAT_FORMAT] * values.shape[1])
