@@ -22,8 +22,8 @@ from anchorsim.model.parameters import ParameterSet
 from anchorsim.model.simulation import DEFAULT_DT
 from anchorsim.trajectories import MotionPlan
 
+from .batch import run_point
 from .recommend import AnchorSize
-from .sweeps import run_point
 
 MAX_RUNS = 6
 SMALLEST_CM, LARGEST_CM = 5.0, 250.0

@@ -24,8 +24,9 @@ from anchorsim.model.simulation import DEFAULT_DT
 from anchorsim.report import format_envelope
 from anchorsim.trajectories import MotionPlan
 
+from .batch import run_point
 from .output import claims_output
-from .sweeps import SweepAxis, row_verdict, run_point, run_sweep
+from .sweeps import SweepAxis, row_verdict, run_sweep
 
 
 def limits(row: dict[str, Any], req: Requirements) -> list[str]:

@@ -1,7 +1,7 @@
 """How likely a setup fails: Monte-Carlo over what is uncertain (``anchorsim risk``).
 
 Each sample (``model.uncertainty.sample``: seeded, independent draws) is one run as every
-command judges it (``sweeps.run_point``: the config's plan and horizon), judged by the one
+command judges it (``batch.run_point``: the config's plan and horizon), judged by the one
 judge. The probabilities are the shares of the computed samples that fail, each with its
 exact (Clopper-Pearson) 95 % interval, which holds because the draws are independent. A
 sample that could not be computed is counted apart, never as a failure.
@@ -34,15 +34,14 @@ from anchorsim.model.simulation import DEFAULT_DT
 from anchorsim.model.uncertainty import Uncertain, sample
 from anchorsim.trajectories import MotionPlan, plan_to_dict
 
+from .batch import METRICS, run_point
 from .output import claims_output, json_text
 from .sweeps import (
-    METRICS,
     _atomic_write,
     _run_dask,
     atomic_figure,
     check_resumable_folder,
     judged,
-    run_point,
 )
 
 LEVEL = 0.95

@@ -18,7 +18,6 @@ import json
 import math
 import os
 import signal
-import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,18 +38,9 @@ from anchorsim.model.parameters import (
 from anchorsim.model.simulation import DEFAULT_DT
 from anchorsim.trajectories import MotionPlan, plan_to_dict
 
+from .batch import METRICS, run_point
 from .output import claims_output, json_text
 
-METRICS: tuple[str, ...] = (
-    "rope_tension_min_kN", "rope_tension_max_kN", "rope_tension_mean_kN",
-    "rope_tension_range_kN", "rope_safety_factor_min", "anchor_safety_factor_min",
-    "harvester_slide_mm", "ground_slip_mm", "harvester_excursion_mm", "min_wheel_load_kN",
-    "tip_distance_min_mm", "energy_margin_min", "load_transfer_ratio_max", "moment_ratio_max",
-    "roll_peak_deg", "airborne_time_s", "tipped_over", "partial",
-    "still_moving", "settle_s", "rest_kinetic_energy_J", "boom_lifting_moment_max_kNm",
-    "initial_rope_tension_kN", "initial_slide_mm", "initial_friction_saturated",
-    "winch_holds", "winch_hold_limit_kN", "stands_without_rope", "friction_margin_without_rope",
-)
 MAX_POINTS = 100_000
 # A local cluster's workers without Dask's sampling profiler (every 10 ms) and with its
 # event-loop ticks and memory and system monitors once a second (20-500 ms): on 2 cores
@@ -140,32 +130,6 @@ def sweep_points(axes: Iterable[SweepAxis]) -> list[dict[str, float]]:
     if len(points) > MAX_POINTS:
         raise ParameterError(f"sweep: {len(points)} points is more than {MAX_POINTS}")
     return points
-
-
-def run_point(params: ParameterSet, plan: MotionPlan, overrides: dict[str, float],
-              dt: float, duration: float | Horizon | None) -> dict[str, Any]:
-    """Simulate one point over ``duration`` (a ``Horizon``, the command's: the same run
-    ``simulate`` judges; a number: one operation that long; None: the plan's); returns its
-    row (inputs, metrics, ``computed`` and ``error``: the exception's type and message
-    when it could not be computed). Never raises."""
-    from anchorsim.model.simulation import simulate_over
-    from anchorsim.model.statistics import RunStatistics
-
-    t0 = time.perf_counter()
-    row: dict[str, Any] = dict(overrides)
-    try:
-        stats = RunStatistics(frames=False)
-        for piece in simulate_over(params.replace(source="sweep", **overrides), plan,
-                                   as_horizon(duration), dt=dt):
-            stats.feed(piece.result)
-        row.update(stats.key_figures())
-        row["computed"], row["error"] = True, ""
-    except Exception as exc:  # a failed point is recorded, the sweep goes on
-        row.update(dict.fromkeys(METRICS, float("nan")))
-        row["computed"] = False
-        row["error"] = f"{type(exc).__name__}: {exc}".replace("\n", " ")
-    row["elapsed_s"] = round(time.perf_counter() - t0, 3)
-    return row
 
 
 def row_verdict(row: dict[str, Any], req: Requirements) -> Verdict:

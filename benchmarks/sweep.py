@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import time
 
+from anchorsim.batch import run_point
 from anchorsim.model.horizon import DEFAULT_SETTLE_S, Horizon
 from anchorsim.model.parameters import load_parameters
 from anchorsim.model.rest import DEFAULT_SETTLE_MAX_S
 from anchorsim.model.simulation import DEFAULT_DT, compiled_integrator
 from anchorsim.model.topology import topology_of
-from anchorsim.sweeps import WORKER_CONFIG, parse_axis, run_point, run_sweep
+from anchorsim.sweeps import WORKER_CONFIG, parse_axis, run_sweep
 from anchorsim.trajectories import load_plan
 
 DT = DEFAULT_DT

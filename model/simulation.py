@@ -23,6 +23,7 @@ from anchorsim.trajectories import (
 from .coordinates import Layout
 from .harvester import HarvesterModel, build_model
 from .horizon import Horizon
+from .inputs import SampledInputs, parked_inputs, plan_inputs
 from .integrate import (
     DivergenceError,
     Integrator,
@@ -74,27 +75,6 @@ def compiled_integrator(compile: bool = True, topology: Topology = PAPER
         lambda: build_integrator(model.dynamics, model.outputs, model.prescribed,
                                  compile=False), compile=compile)
     return model, integ
-
-
-def plan_inputs(plan: MotionPlan) -> Callable[[np.ndarray], np.ndarray]:
-    """``u(t) = [theta; theta'; theta'']`` of the four links; at rest after the plan."""
-
-    def u(t: np.ndarray) -> np.ndarray:
-        s = plan.sample(t)
-        return np.hstack([s.q, s.qd, s.qdd])
-
-    return u
-
-
-def parked_inputs(plan: MotionPlan) -> np.ndarray:
-    """Link inputs of the parked machine: the plan's start pose, every rate zero.
-
-    The initial equilibrium is that of the crane at rest before it moves, even when a link
-    starts at t = 0 (its acceleration steps up at that instant).
-    """
-    u = plan_inputs(plan)(np.array([0.0]))[0].copy()
-    u[4:] = 0.0
-    return u
 
 
 @dataclass(frozen=True)
@@ -549,15 +529,17 @@ class _Settling:
 
 def _leg(run: _Run, plan: MotionPlan, x: np.ndarray, start: int, n_steps: int,
          segment_steps: int, report: Callable[[int], None], whole: bool = False,
-         settling: _Settling | None = None) -> Iterator[SimulationResult]:
+         settling: _Settling | None = None, sampled: SampledInputs | None = None
+         ) -> Iterator[SimulationResult]:
     """``n_steps`` steps of ``plan`` from state ``x`` at step ``start`` of the run (the
     plan's time 0), in segments of whole blocks (the pieces take exactly the steps of one
     long run). Each segment holds its new rows only; the run's first also t = 0. With
     ``settling`` (a run's last leg) the last segment says how still the machine was at
-    its end, and the leg grows until it rests, up to ``settling.grow_to`` steps."""
+    its end, and the leg grows until it rests, up to ``settling.grow_to`` steps.
+    ``sampled`` keeps the plan's inputs for the next run (a batch)."""
     B = run.integ.steps
     per = max(B, -(-segment_steps // B) * B)  # rounded up: simulate() takes one segment
-    inputs = plan_inputs(plan)
+    inputs = plan_inputs(plan) if sampled is None else sampled.of(plan)
     stop = tip_over_detector(run.model.output_names)
     t_plan = start * run.dt
     reference = None if whole else run.init.x0
@@ -660,10 +642,12 @@ def simulate_over(
     segment_steps: int = 50_000,
     progress: Callable[[int, int], None] | None = None,
     compile: bool = True,
+    sampled: SampledInputs | None = None,
 ) -> CycleRun:
     """The run every command judges: ``plan`` over ``horizon`` (one operation, or many
     cycles, and the settling after the last leg), validated before any work; iterate it
-    for its pieces (``CycleSegment``: cycle, leg and the segment's result)."""
+    for its pieces (``CycleSegment``: cycle, leg and the segment's result). ``sampled``:
+    the plan's inputs sampled by an earlier run, kept for the next (``batch``)."""
     if not isinstance(horizon, Horizon):
         raise ParameterError(f"horizon must be a model.horizon.Horizon, got {horizon!r}")
     if horizon.cycles is None:
@@ -671,7 +655,7 @@ def simulate_over(
         run = _prepare(params, loaded, dt, horizon.duration_s(loaded), compile)
         extra = _extra_steps(horizon, loaded, run.dt)
         return CycleRun(run, [("there", run.plan)], [run.n_steps], 1, 0.0, segment_steps,
-                        progress, one_leg=True, extra_settle_steps=extra)
+                        progress, one_leg=True, extra_settle_steps=extra, sampled=sampled)
     run = _prepare(params, plan, dt, None, compile)
     there, back = horizon.legs(run.plan)
     check_within(back, crane_limits(run.params.values), f"return plan '{back.name}'")
@@ -690,7 +674,7 @@ def simulate_over(
     step_count(horizon.duration_s(there), run.dt, f"{horizon.cycles} cycles")
     return CycleRun(run, legs, lengths, horizon.cycles, float(horizon.pause_s), segment_steps,
                     progress, settle_steps=round(horizon.settle_s / run.dt),
-                    extra_settle_steps=_extra_steps(horizon, there, run.dt))
+                    extra_settle_steps=_extra_steps(horizon, there, run.dt), sampled=sampled)
 
 
 def _extra_steps(horizon: Horizon, plan: MotionPlan, dt: float) -> int:
@@ -709,13 +693,15 @@ class CycleRun:
     def __init__(self, run: _Run, legs: list, lengths: list[int], cycles: int,
                  pause_s: float, segment_steps: int,
                  progress: Callable[[int, int], None] | None, settle_steps: int = 0,
-                 one_leg: bool = False, extra_settle_steps: int = 0) -> None:
+                 one_leg: bool = False, extra_settle_steps: int = 0,
+                 sampled: SampledInputs | None = None) -> None:
         self._run, self._legs, self._lengths = run, legs, lengths
         self.cycles, self.pause_s = cycles, pause_s
         self._settle, self._extra = settle_steps, extra_settle_steps
         self.total_steps = cycles * sum(lengths) + settle_steps
         self._segment_steps, self._progress = segment_steps, progress
         self._one_leg = one_leg
+        self._sampled = sampled
 
     @property
     def params(self) -> ParameterSet:
@@ -733,7 +719,7 @@ class CycleRun:
             settling = _Settling.of(run, run.plan, total + self._extra)
             for seg in _leg(run, run.plan, run.init.x0, 0, total, self._segment_steps,
                             report, whole=self._segment_steps >= total and not self._extra,
-                            settling=settling):
+                            settling=settling, sampled=self._sampled):
                 yield CycleSegment(0, "there", seg)
             return
         x, start = run.init.x0, 0
@@ -745,7 +731,7 @@ class CycleRun:
                     settling = _Settling.of(run, p, n + self._extra)
                 seg = None
                 for seg in _leg(run, p, x, start, n, self._segment_steps, report,
-                                settling=settling):
+                                settling=settling, sampled=self._sampled):
                     yield CycleSegment(c, leg, seg)
                     if seg.tipped is not None:
                         return

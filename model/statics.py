@@ -465,8 +465,8 @@ def _solve_sliding(kit: _Kit, args: Callable[..., np.ndarray], slipping: np.ndar
     force points where its patch has moved since it first touched, a direction a start
     without strain does not have. So first the machine is held in place (its c.g. along x
     fixed) and the rope's rest length solved instead, from the first start that
-    converges: step 1's pose ``q1``; ``q1`` moved down by the slide the rope's static need
-    asks; the machine settled on its tyres with the wheels sliding along x (lateral
+    converges: step 1's pose ``q1`` moved down by the slide the rope's static need asks;
+    ``q1`` itself; the machine settled on its tyres with the wheels sliding along x (lateral
     forces elastic), whose answer starts the friction-circle solve. Then the rest length
     is let out to ``rest1`` in steps, the machine released and moved down the slope with
     it.
@@ -483,7 +483,10 @@ def _solve_sliding(kit: _Kit, args: Callable[..., np.ndarray], slipping: np.ndar
     e0x = _chord_x(params)
     dx = max(need - params.si("pretension_kN"), 0.0) / c_rope / -e0x + 1e-3
     sol = None
-    for shift in (0.0, dx):  # where step 1 left it, or moved on by the slide to come
+    # Moved on by the slide to come first, then where step 1 left it: from step 1's pose
+    # the patches barely point the way they slide, and Newton's steps creep (98
+    # iterations at 100 %, against 59 from the slide's start; the same answer to 1e-13).
+    for shift in (dx, 0.0):
         try:
             sol = _newton(held, np.append(_shifted(q1, shift, e0x), rest1),
                           args(held=q1[i_x] + shift), what)
@@ -608,10 +611,13 @@ def _settled_guess(params: ParameterSet, nq: int) -> np.ndarray:
 
 def _newton(system: _System, guess: np.ndarray, a: np.ndarray, what: str) -> np.ndarray:
     """Newton's method with a backtracking line search on the residual norm, on
-    ``system`` with the run's numbers ``a``."""
+    ``system`` with the run's numbers ``a``. The search starts at 4 times the last step's
+    length (at most 1): where Newton's steps creep (1/128 of the step accepted, time after
+    time), it does not try 1, 1/2, ... again each time."""
     n = system.n
     x = np.array(guess, dtype=float)
     r = np.full(n, np.inf)
+    t = 1.0
     for _ in range(100):
         r, jac = (np.asarray(v) for v in system.step(x, a))
         r = r.ravel()
@@ -619,7 +625,7 @@ def _newton(system: _System, guess: np.ndarray, a: np.ndarray, what: str) -> np.
             dx = np.linalg.solve(jac, -r)
         except np.linalg.LinAlgError:
             dx = np.linalg.lstsq(jac, -r, rcond=None)[0]
-        norm0, t = np.linalg.norm(r), 1.0
+        norm0, t = np.linalg.norm(r), min(1.0, 4 * t)
         while t > 1e-6 and norm0 >= 1e-6:
             r_try = np.asarray(system.residual(x + t * dx, a)).ravel()
             if np.all(np.isfinite(r_try)) and np.linalg.norm(r_try) < norm0 * (1 - 1e-4 * t):

@@ -4,10 +4,10 @@ import json
 
 import pytest
 
+from anchorsim.batch import run_point
 from anchorsim.cli import EXIT_OK, main
 from anchorsim.envelope import Requirements, limits, max_safe_slope
 from anchorsim.model.parameters import load_parameters
-from anchorsim.sweeps import run_point
 from anchorsim.trajectories import load_plan
 
 OK = {"computed": True, "error": "", "rope_safety_factor_min": 5.0, "anchor_safety_factor_min": 3.0,
