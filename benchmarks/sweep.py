@@ -4,7 +4,8 @@ default step).
 
 Prints wall times and parallel efficiency, in this one run: serial in-process, 2 local
 Dask worker processes (cluster start-up included, and without it), and the runs per
-second per core.
+second per core, serially: judged points, and baseline runs (the plan only) against
+their C loop alone.
 Run: ``.venv/bin/python benchmarks/sweep.py``.
 """
 
@@ -14,9 +15,11 @@ import time
 
 from anchorsim.batch import run_point
 from anchorsim.model.horizon import DEFAULT_SETTLE_S, Horizon
+from anchorsim.model.inputs import SampledInputs
+from anchorsim.model.integrate import integrate
 from anchorsim.model.parameters import load_parameters
 from anchorsim.model.rest import DEFAULT_SETTLE_MAX_S
-from anchorsim.model.simulation import DEFAULT_DT, compiled_integrator
+from anchorsim.model.simulation import DEFAULT_DT, _prepare, compiled_integrator
 from anchorsim.model.topology import topology_of
 from anchorsim.sweeps import WORKER_CONFIG, parse_axis, run_sweep
 from anchorsim.trajectories import load_plan
@@ -59,6 +62,8 @@ def main() -> None:
         t_dask_warm = time.perf_counter() - t0
     in_workers = sum(r["elapsed_s"] for r in rows)
 
+    t_base, t_loop = _baseline_runs(params, plan)
+
     assert (parallel.table["rope_tension_max_kN"].to_numpy()
             == serial.table["rope_tension_max_kN"].to_numpy()).all()
     simulated = float(serial.table["elapsed_s"].sum())
@@ -74,6 +79,10 @@ def main() -> None:
           f"{t_serial / t_dask_warm:.2f}x, efficiency {t_serial / t_dask_warm / 2:.0%} "
           "(target >= 1.8x); against the points' own serial time (the warm run does not "
           f"do the sweep's own work): {simulated / t_dask_warm:.2f}x")
+    print(f"baseline runs (the plan only, {plan.total_duration:g} s), summaries only: "
+          f"{1 / t_base:.2f} runs/s on one core (target >= 10); its C loop alone "
+          f"{t_loop * 1e3:.0f} ms a run (at most {1 / t_loop:.1f} runs/s), the rest of a run "
+          f"(statics, modes, statistics) {(t_base - t_loop) * 1e3:.0f} ms")
     own = serial.table["elapsed_s"].to_list()
     in_order, longest_first = _makespan(own, 2), _makespan(sorted(own, reverse=True), 2)
     print(f"the points' own time in the warm workers: {in_workers:.2f} s against "
@@ -82,6 +91,22 @@ def main() -> None:
           f"workers they could end at best after {in_order:.2f} s "
           f"({simulated / in_order:.2f}x), longest first {longest_first:.2f} s "
           f"({simulated / longest_first:.2f}x; a point's length is known only once it ran)")
+
+
+def _baseline_runs(params, plan, n: int = 11) -> tuple[float, float]:
+    """Seconds per baseline run (the plan only, summaries only: ``run_point``) and per run
+    of its C loop alone (the same steps from the same state, nothing else)."""
+    t0 = time.perf_counter()
+    for _ in range(n):
+        run_point(params, plan, {}, DT, None)
+    per_run = (time.perf_counter() - t0) / n
+    run = _prepare(params, plan, DT, None, True)
+    inputs = SampledInputs().of(plan)
+    integrate(run.integ, run.init.x0, inputs, run.k, DT, run.n_steps)  # sampled once
+    t0 = time.perf_counter()
+    for _ in range(n):
+        integrate(run.integ, run.init.x0, inputs, run.k, DT, run.n_steps)
+    return per_run, (time.perf_counter() - t0) / n
 
 
 def _makespan(durations: list[float], workers: int) -> float:
