@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import threading
 from collections import OrderedDict
 from collections.abc import Callable
 
@@ -50,9 +51,11 @@ KEEP_BYTES = 64 * 2**20
 class SampledInputs:
     """Plans' inputs sampled once for many runs: a run asking for the same plan's inputs at
     the same times (bit for bit: their digest) gets the array sampled before, read-only. The oldest
-    samples go once more than ``keep_bytes`` are kept."""
+    samples go once more than ``keep_bytes`` are kept. Safe to share between threads (a
+    Dask worker may run several points at once)."""
 
     def __init__(self, keep_bytes: int = KEEP_BYTES) -> None:
+        self._lock = threading.Lock()
         self._kept: OrderedDict[tuple, np.ndarray] = OrderedDict()
         self._bytes, self._limit = 0, keep_bytes
         self.hits = self.misses = 0
@@ -64,21 +67,23 @@ class SampledInputs:
         def u(t: np.ndarray) -> np.ndarray:
             t = np.ascontiguousarray(t, dtype=float)
             k = (key, t.shape, hashlib.blake2b(t, digest_size=20).digest())
-            found = self._kept.get(k)
-            if found is not None:
-                self.hits += 1
-                self._kept.move_to_end(k)
-                return found
-            self.misses += 1
-            found = np.ascontiguousarray(sample(t), dtype=float)
+            with self._lock:
+                found = self._kept.get(k)
+                if found is not None:
+                    self.hits += 1
+                    self._kept.move_to_end(k)
+                    return found
+                self.misses += 1
+            found = np.ascontiguousarray(sample(t), dtype=float)  # outside the lock
             found.flags.writeable = False
-            self._keep(k, found)
+            with self._lock:
+                self._keep(k, found)
             return found
 
         return u
 
     def _keep(self, k: tuple, a: np.ndarray) -> None:
-        if a.nbytes > self._limit:
+        if a.nbytes > self._limit or k in self._kept:  # (another thread sampled it too)
             return
         self._kept[k] = a
         self._bytes += a.nbytes

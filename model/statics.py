@@ -611,13 +611,12 @@ def _settled_guess(params: ParameterSet, nq: int) -> np.ndarray:
 
 def _newton(system: _System, guess: np.ndarray, a: np.ndarray, what: str) -> np.ndarray:
     """Newton's method with a backtracking line search on the residual norm, on
-    ``system`` with the run's numbers ``a``. The search starts at 4 times the last step's
-    length (at most 1): where Newton's steps creep (1/128 of the step accepted, time after
-    time), it does not try 1, 1/2, ... again each time."""
+    ``system`` with the run's numbers ``a``. (Each search starts at the full step: one
+    started at 4 times the last step's length saved residuals where steps creep, but
+    climbed back too slowly after a collapse and failed where this converges.)"""
     n = system.n
     x = np.array(guess, dtype=float)
     r = np.full(n, np.inf)
-    t = 1.0
     for _ in range(100):
         r, jac = (np.asarray(v) for v in system.step(x, a))
         r = r.ravel()
@@ -625,7 +624,7 @@ def _newton(system: _System, guess: np.ndarray, a: np.ndarray, what: str) -> np.
             dx = np.linalg.solve(jac, -r)
         except np.linalg.LinAlgError:
             dx = np.linalg.lstsq(jac, -r, rcond=None)[0]
-        norm0, t = np.linalg.norm(r), min(1.0, 4 * t)
+        norm0, t = np.linalg.norm(r), 1.0
         while t > 1e-6 and norm0 >= 1e-6:
             r_try = np.asarray(system.residual(x + t * dx, a)).ravel()
             if np.all(np.isfinite(r_try)) and np.linalg.norm(r_try) < norm0 * (1 - 1e-4 * t):

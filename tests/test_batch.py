@@ -1,7 +1,9 @@
-"""Many runs in one process: the sampled plan inputs the points share, the rows they give,
-and the statics' Newton method they each run."""
+"""Many runs in one process: the sampled plan inputs the points share (between threads
+too) and the rows they give."""
 
-import casadi as ca
+import sys
+import threading
+
 import numpy as np
 import pytest
 
@@ -10,7 +12,6 @@ import anchorsim.model.simulation as model_simulation
 from anchorsim.model.horizon import Horizon
 from anchorsim.model.inputs import SampledInputs, plan_inputs, plan_key
 from anchorsim.model.parameters import load_parameters
-from anchorsim.model.statics import EquilibriumError, _newton, _System
 from anchorsim.trajectories import load_plan
 
 
@@ -77,23 +78,34 @@ def test_points_sharing_the_samples_give_the_rows_of_runs_that_do_not(monkeypatc
     assert batch._SAMPLED.hits > 0
 
 
-def _arctan_system():
-    w, a = ca.SX.sym("w"), ca.SX.sym("a")
-    return _System(w, a, ca.atan(w) - a)
+def test_sampled_inputs_shared_by_threads_stay_consistent():
+    # A Dask worker with several threads runs several points on one process's memo.
+    plan = load_plan("paper")
+    grids = [np.linspace(0.0, 8.0, 50) + k * 1e-3 for k in range(6)]
+    expected = [plan_inputs(plan)(t) for t in grids]
+    memo = SampledInputs(keep_bytes=3 * expected[0].nbytes)
+    errors, wrong = [], []
 
+    def work(seed):
+        rng, u = np.random.default_rng(seed), memo.of(plan)
+        for _ in range(1500):
+            i = int(rng.integers(len(grids)))
+            try:
+                if not np.array_equal(u(grids[i]), expected[i]):
+                    wrong.append(i)
+            except Exception as exc:  # any is a failure
+                errors.append(repr(exc))
 
-def test_newton_converges_where_its_full_steps_overshoot():
-    # Newton's full steps on atan(w) = 0 from |w| > 1.39 diverge; the line search shrinks
-    # them, and once near the root the step grows back to 1: quadratic convergence again.
-    for start in (1.5, 20.0, -300.0):
-        w = _newton(_arctan_system(), np.array([start]), np.array([0.0]), "atan")
-        assert abs(w[0]) < 1e-12
-    w = _newton(_arctan_system(), np.array([20.0]), np.array([0.5]), "atan")
-    assert w[0] == pytest.approx(np.tan(0.5), rel=1e-14)
-
-
-def test_newton_says_where_it_stopped_when_there_is_no_root():
-    w, a = ca.SX.sym("w"), ca.SX.sym("a")
-    with pytest.raises(EquilibriumError, match="did not converge") as exc:
-        _newton(_System(w, a, w**2 + 1 + a), np.array([3.0]), np.array([0.0]), "no root")
-    assert np.isfinite(exc.value.last).all()
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-5)  # threads switch often, inside the memo's steps
+    try:
+        threads = [threading.Thread(target=work, args=(i,)) for i in range(4)]
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join()
+    finally:
+        sys.setswitchinterval(old)
+    assert not errors and not wrong
+    assert memo._bytes == sum(a.nbytes for a in memo._kept.values()) <= 3 * expected[0].nbytes
+    assert len(memo._kept) == 3 and memo.hits + memo.misses == 6000

@@ -1,0 +1,69 @@
+"""The statics' Newton method, and its starts for the all-sliding solve: robust where
+full steps overshoot, the same equilibrium from either start."""
+
+import inspect
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import anchorsim.model.statics as statics
+from anchorsim.model.parameters import load_parameters
+from anchorsim.model.simulation import DEFAULT_DT, _prepare
+from anchorsim.model.statics import EquilibriumError, _newton, _System
+from anchorsim.trajectories import load_plan, mirrored
+
+
+def _atan(target: float = 0.0) -> tuple[_System, np.ndarray]:
+    w, a = ca.SX.sym("w"), ca.SX.sym("a")
+    return _System(w, a, ca.atan(w) - a), np.array([target])
+
+
+def test_newton_converges_where_its_full_steps_overshoot():
+    # Newton's full steps on atan(w) = 0 from |w| > 1.39 diverge; the line search shrinks
+    # them, and near the root the full step is taken again: quadratic convergence.
+    for start in (1.5, 20.0, -300.0):
+        system, a = _atan()
+        w = _newton(system, np.array([start]), a, "atan")
+        assert abs(w[0]) < 1e-12
+    system, a = _atan(0.5)
+    assert _newton(system, np.array([20.0]), a, "atan")[0] == pytest.approx(np.tan(0.5),
+                                                                            rel=1e-14)
+
+
+def test_newton_says_where_it_stopped_when_there_is_no_root():
+    w, a = ca.SX.sym("w"), ca.SX.sym("a")
+    with pytest.raises(EquilibriumError, match="did not converge") as exc:
+        _newton(_System(w, a, w**2 + 1 + a), np.array([3.0]), np.array([0.0]), "no root")
+    # Each accepted step lowers |w^2 + 1|: where it stopped is nearer 0 than the start.
+    assert np.isfinite(exc.value.last).all() and abs(exc.value.last[0]) < 1.0
+
+
+def test_a_steep_site_slewed_still_finds_its_sliding_rest_state():
+    # The paper's set at 95 %, the crane parked slewed (the way back's start): Newton's
+    # steps collapse to t ~ 1e-6 on the way; a line search that did not retry the full step
+    # each iteration failed here.
+    params = load_parameters("paper").replace(slope_percent=95.0, pretension_kN=10.0)
+    init = _prepare(params, mirrored(load_plan("paper")), DEFAULT_DT, None, True).init
+    assert init.friction_saturated and init.rope_tension > params.si("pretension_kN")
+
+
+def test_the_all_sliding_solve_gives_the_same_rest_state_from_either_start():
+    # It starts from step 1's pose moved by the slide to come, then from that pose as it
+    # is: where both converge they must agree (the start only changes the iterations).
+    params, plan = load_parameters("paper-fit").replace(slope_percent=100.0), load_plan("paper")
+    moved = _prepare(params, plan, DEFAULT_DT, None, True).init
+    source = inspect.getsource(statics._solve_sliding)
+    assert "for shift in (dx, 0.0):" in source
+    unmoved: dict = {}
+    exec(source.replace("for shift in (dx, 0.0):", "for shift in (0.0, dx):"),
+         statics.__dict__, unmoved)
+    original = statics._solve_sliding
+    statics._solve_sliding = unmoved["_solve_sliding"]
+    try:
+        other = _prepare(params, plan, DEFAULT_DT, None, True).init
+    finally:
+        statics._solve_sliding = original
+    assert moved.friction_saturated and other.friction_saturated
+    assert np.max(np.abs(moved.x0 - other.x0)) < 1e-12
+    assert moved.rope_tension == pytest.approx(other.rope_tension, rel=1e-12)
