@@ -22,6 +22,7 @@ Coordinates are reported relative to this state.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -405,12 +406,63 @@ def _plain(v: Any) -> Any:
 
 
 class _System:
-    """Residual ``r(w; a)`` and its Jacobian in ``w``, as functions for Newton."""
+    """Residual ``r(w; a)`` and its Jacobian in ``w``, as functions for Newton.
+
+    ``step_at`` and ``residual_at`` evaluate them in place through CasADi's buffers, one
+    set per thread: a call through ``Function.__call__`` spent about 90 us converting its
+    arguments and results (as long as the residual itself), 16 ms of a baseline's 38 ms
+    statics; the numbers are the same, bit for bit.
+    """
 
     def __init__(self, w: ca.SX, a: ca.SX, r: ca.SX) -> None:
         self.n = w.numel()
         self.step = ca.Function("newton_step", [w, a], [r, ca.jacobian(r, w)])
         self.residual = ca.Function("residual", [w, a], [r])
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"n": self.n, "step": self.step, "residual": self.residual}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+
+    def step_at(self, w: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The residual at ``w`` and its (dense) Jacobian."""
+        b = self._buffers()
+        b.w[:], b.a[:] = w, a
+        b.run_step()
+        jac = np.zeros((self.n, self.n))
+        jac[b.rows, b.cols] = b.nonzeros
+        return b.r.copy(), jac
+
+    def residual_at(self, w: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """The residual at ``w``."""
+        b = self._buffers()
+        b.w_try[:], b.a[:] = w, a
+        b.run_residual()
+        return b.r_try.copy()
+
+    def _buffers(self) -> threading.local:
+        local = self.__dict__.get("_local")
+        if local is None:
+            local = self.__dict__.setdefault("_local", threading.local())
+        if not hasattr(local, "run_step"):
+            n, n_a = self.n, self.step.size1_in(1)
+            local.w, local.w_try, local.a = np.zeros(n), np.zeros(n), np.zeros(n_a)
+            local.r, local.r_try = np.zeros(n), np.zeros(n)
+            sparsity = self.step.sparsity_out(1)
+            local.rows, local.cols = (np.asarray(v, dtype=np.intp)
+                                      for v in sparsity.get_triplet())
+            local.nonzeros = np.zeros(sparsity.nnz())
+            step, local.run_step = self.step.buffer()
+            residual, local.run_residual = self.residual.buffer()
+            for buf, w in ((step, local.w), (residual, local.w_try)):
+                buf.set_arg(0, memoryview(w))
+                buf.set_arg(1, memoryview(local.a))
+            step.set_res(0, memoryview(local.r))
+            step.set_res(1, memoryview(local.nonzeros))
+            residual.set_res(0, memoryview(local.r_try))
+            local.keep = (step, residual)  # the buffers live as long as their arrays
+        return local
 
 
 _KITS: dict[int, tuple[ca.Function, int, int, _Kit]] = {}
@@ -618,15 +670,14 @@ def _newton(system: _System, guess: np.ndarray, a: np.ndarray, what: str) -> np.
     x = np.array(guess, dtype=float)
     r = np.full(n, np.inf)
     for _ in range(100):
-        r, jac = (np.asarray(v) for v in system.step(x, a))
-        r = r.ravel()
+        r, jac = system.step_at(x, a)
         try:
             dx = np.linalg.solve(jac, -r)
         except np.linalg.LinAlgError:
             dx = np.linalg.lstsq(jac, -r, rcond=None)[0]
         norm0, t = np.linalg.norm(r), 1.0
         while t > 1e-6 and norm0 >= 1e-6:
-            r_try = np.asarray(system.residual(x + t * dx, a)).ravel()
+            r_try = system.residual_at(x + t * dx, a)
             if np.all(np.isfinite(r_try)) and np.linalg.norm(r_try) < norm0 * (1 - 1e-4 * t):
                 break
             t /= 2

@@ -2,6 +2,7 @@
 full steps overshoot, the same equilibrium from either start."""
 
 import inspect
+import sys
 
 import casadi as ca
 import numpy as np
@@ -67,3 +68,75 @@ def test_the_all_sliding_solve_gives_the_same_rest_state_from_either_start():
     assert moved.friction_saturated and other.friction_saturated
     assert np.max(np.abs(moved.x0 - other.x0)) < 1e-12
     assert moved.rope_tension == pytest.approx(other.rope_tension, rel=1e-12)
+
+
+def _kit_systems():
+    params, plan = load_parameters("paper-fit"), load_plan("paper")
+    _prepare(params, plan, DEFAULT_DT, None, True)  # every system the baseline needs
+    systems = [v for found in statics._KITS.values() for v in found[3]._made.values()
+               if isinstance(v, _System)]
+    assert systems
+    return systems
+
+
+def test_in_place_evaluation_gives_the_functions_own_numbers_bit_for_bit():
+    rng = np.random.default_rng(3)
+    for system in _kit_systems():
+        n_a = system.step.size1_in(1)
+        for _ in range(3):
+            w, a = rng.normal(size=system.n) * 0.1, rng.normal(size=n_a)
+            r, jac = (np.asarray(v) for v in system.step(w, a))
+            r_at, jac_at = system.step_at(w, a)
+            assert np.isfinite(r).any()  # (random numbers: some entries are NaN)
+            assert _same(r_at, r.ravel()) and _same(jac_at, jac)
+            assert _same(system.residual_at(w, a), np.asarray(system.residual(w, a)).ravel())
+        before = system.residual_at(w, a)
+        system.step_at(w + 1.0, a)  # a later evaluation leaves an earlier result alone
+        assert _same(before, np.asarray(system.residual(w, a)).ravel())
+
+
+def _same(x: np.ndarray, y: np.ndarray) -> bool:
+    return x.shape == y.shape and np.array_equal(x, y, equal_nan=True)
+
+
+def test_in_place_evaluation_is_safe_between_threads():
+    import threading
+
+    system = _kit_systems()[0]
+    rng = np.random.default_rng(4)
+    cases = [(rng.normal(size=system.n) * 0.1, rng.normal(size=system.step.size1_in(1)))
+             for _ in range(8)]
+    expected = [np.asarray(system.residual(w, a)).ravel() for w, a in cases]
+    wrong = []
+
+    def work(k):
+        for i in range(200):
+            j = (i + k) % len(cases)
+            if not _same(system.residual_at(*cases[j]), expected[j]):
+                wrong.append(j)
+
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)  # threads switch often, inside an evaluation
+    try:
+        threads = [threading.Thread(target=work, args=(k,)) for k in range(4)]
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join()
+    finally:
+        sys.setswitchinterval(old)
+    assert not wrong
+
+
+def test_a_system_pickles_without_its_buffers():
+    import pickle
+
+    system = _kit_systems()[0]
+    w, a = np.zeros(system.n), np.zeros(system.step.size1_in(1))
+    r = system.residual_at(w, a)  # buffers made
+    with ca.global_pickle_context():
+        data = pickle.dumps(system)
+    with ca.global_unpickle_context():
+        again = pickle.loads(data)
+    assert "_local" not in again.__dict__
+    assert _same(again.residual_at(w, a), r)
