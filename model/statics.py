@@ -25,6 +25,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import Any
 
 import casadi as ca
@@ -416,6 +417,7 @@ class _System:
 
     def __init__(self, w: ca.SX, a: ca.SX, r: ca.SX) -> None:
         self.n = w.numel()
+        r = ca.densify(r)  # every entry stored: the buffers below read r as a dense vector
         self.step = ca.Function("newton_step", [w, a], [r, ca.jacobian(r, w)])
         self.residual = ca.Function("residual", [w, a], [r])
 
@@ -441,28 +443,34 @@ class _System:
         b.run_residual()
         return b.r_try.copy()
 
-    def _buffers(self) -> threading.local:
+    def _buffers(self) -> SimpleNamespace:
+        """This thread's buffers, made on its first call and published only once complete
+        (an interrupt half-way leaves none, not buffers bound to nothing)."""
         local = self.__dict__.get("_local")
         if local is None:
             local = self.__dict__.setdefault("_local", threading.local())
-        if not hasattr(local, "run_step"):
+        made = getattr(local, "buffers", None)
+        if made is None:
+            for f in (self.step, self.residual):
+                if not f.sparsity_out(0).is_dense():
+                    raise ValueError(f"statics system {f.name()}: its residual is not dense")
             n, n_a = self.n, self.step.size1_in(1)
-            local.w, local.w_try, local.a = np.zeros(n), np.zeros(n), np.zeros(n_a)
-            local.r, local.r_try = np.zeros(n), np.zeros(n)
+            b = SimpleNamespace(w=np.zeros(n), w_try=np.zeros(n), a=np.zeros(n_a),
+                                r=np.zeros(n), r_try=np.zeros(n))
             sparsity = self.step.sparsity_out(1)
-            local.rows, local.cols = (np.asarray(v, dtype=np.intp)
-                                      for v in sparsity.get_triplet())
-            local.nonzeros = np.zeros(sparsity.nnz())
-            step, local.run_step = self.step.buffer()
-            residual, local.run_residual = self.residual.buffer()
-            for buf, w in ((step, local.w), (residual, local.w_try)):
+            b.rows, b.cols = (np.asarray(v, dtype=np.intp) for v in sparsity.get_triplet())
+            b.nonzeros = np.zeros(sparsity.nnz())
+            step, b.run_step = self.step.buffer()
+            residual, b.run_residual = self.residual.buffer()
+            for buf, w in ((step, b.w), (residual, b.w_try)):
                 buf.set_arg(0, memoryview(w))
-                buf.set_arg(1, memoryview(local.a))
-            step.set_res(0, memoryview(local.r))
-            step.set_res(1, memoryview(local.nonzeros))
-            residual.set_res(0, memoryview(local.r_try))
-            local.keep = (step, residual)  # the buffers live as long as their arrays
-        return local
+                buf.set_arg(1, memoryview(b.a))
+            step.set_res(0, memoryview(b.r))
+            step.set_res(1, memoryview(b.nonzeros))
+            residual.set_res(0, memoryview(b.r_try))
+            b.keep = (step, residual)  # the runners hold raw pointers: keep their buffers
+            made = local.buffers = b
+        return made
 
 
 _KITS: dict[int, tuple[ca.Function, int, int, _Kit]] = {}

@@ -90,13 +90,20 @@ def test_in_place_evaluation_gives_the_functions_own_numbers_bit_for_bit():
             assert np.isfinite(r).any()  # (random numbers: some entries are NaN)
             assert _same(r_at, r.ravel()) and _same(jac_at, jac)
             assert _same(system.residual_at(w, a), np.asarray(system.residual(w, a)).ravel())
-        before = system.residual_at(w, a)
-        system.step_at(w + 1.0, a)  # a later evaluation leaves an earlier result alone
-        assert _same(before, np.asarray(system.residual(w, a)).ravel())
+        # A result stays as it was through later evaluations of either kind.
+        r0, jac0 = system.step_at(w, a)
+        kept = (r0.copy(), jac0.copy())
+        res0 = system.residual_at(w, a)
+        kept_res = res0.copy()
+        system.step_at(w + 1.0, a)
+        system.residual_at(w + 1.0, a)
+        assert _same(r0, kept[0]) and _same(jac0, kept[1]) and _same(res0, kept_res)
 
 
 def _same(x: np.ndarray, y: np.ndarray) -> bool:
-    return x.shape == y.shape and np.array_equal(x, y, equal_nan=True)
+    """Equal bit for bit (-0.0 is not 0.0; NaN equals the same NaN)."""
+    x, y = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(y, dtype=float)
+    return x.shape == y.shape and x.tobytes() == y.tobytes()
 
 
 def test_in_place_evaluation_is_safe_between_threads():
@@ -106,13 +113,15 @@ def test_in_place_evaluation_is_safe_between_threads():
     rng = np.random.default_rng(4)
     cases = [(rng.normal(size=system.n) * 0.1, rng.normal(size=system.step.size1_in(1)))
              for _ in range(8)]
-    expected = [np.asarray(system.residual(w, a)).ravel() for w, a in cases]
+    expected = [[np.asarray(v) for v in system.step(w, a)] for w, a in cases]
     wrong = []
 
     def work(k):
         for i in range(200):
             j = (i + k) % len(cases)
-            if not _same(system.residual_at(*cases[j]), expected[j]):
+            r, jac = system.step_at(*cases[j])
+            if not (_same(r, expected[j][0].ravel()) and _same(jac, expected[j][1])
+                    and _same(system.residual_at(*cases[j]), expected[j][0].ravel())):
                 wrong.append(j)
 
     old = sys.getswitchinterval()
@@ -128,15 +137,53 @@ def test_in_place_evaluation_is_safe_between_threads():
     assert not wrong
 
 
-def test_a_system_pickles_without_its_buffers():
+def _fresh(system: _System) -> _System:
+    """A copy of ``system`` without buffers (as a new process loads it)."""
     import pickle
 
-    system = _kit_systems()[0]
-    w, a = np.zeros(system.n), np.zeros(system.step.size1_in(1))
-    r = system.residual_at(w, a)  # buffers made
     with ca.global_pickle_context():
         data = pickle.dumps(system)
     with ca.global_unpickle_context():
-        again = pickle.loads(data)
-    assert "_local" not in again.__dict__
+        return pickle.loads(data)
+
+
+def test_a_system_pickles_without_its_buffers():
+    system = _kit_systems()[0]
+    w, a = np.zeros(system.n), np.zeros(system.step.size1_in(1))
+    r = system.residual_at(w, a)  # buffers made
+    again = _fresh(system)
+    assert set(again.__dict__) == {"n", "step", "residual"}
     assert _same(again.residual_at(w, a), r)
+
+
+def test_an_interrupt_while_the_buffers_are_made_leaves_none_half_made(monkeypatch):
+    # Ctrl-C between making the buffers and binding their arrays must not leave this
+    # thread with buffers bound to nothing (zeros, or freed memory, on the next call).
+    system = _fresh(_kit_systems()[0])
+    w = np.full(system.n, 0.01)
+    a = np.linspace(0.1, 1.0, system.step.size1_in(1))
+    expected = np.asarray(system.residual(w, a)).ravel()
+    real, calls = ca.Function.buffer, []
+
+    def interrupted(self):
+        calls.append(self.name())
+        if len(calls) == 2:  # the step's buffer made, the residual's not yet
+            raise KeyboardInterrupt
+        return real(self)
+
+    monkeypatch.setattr(ca.Function, "buffer", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        system.residual_at(w, a)
+    monkeypatch.setattr(ca.Function, "buffer", real)
+    assert _same(system.residual_at(w, a), expected)
+    assert _same(system.step_at(w, a)[0], expected)
+
+
+def test_a_residual_with_a_structural_zero_is_read_as_it_is():
+    w, a = ca.SX.sym("w", 3), ca.SX.sym("a", 1)
+    system = _System(w, a, ca.vertcat(w[0] - a, ca.SX(1, 1), w[2] + w[1]))
+    x, p = np.array([1.0, 2.0, 3.0]), np.array([10.0])
+    assert _same(system.residual_at(x, p), np.array([-9.0, 0.0, 5.0]))
+    r, jac = system.step_at(x, p)
+    assert _same(r, np.array([-9.0, 0.0, 5.0]))
+    assert _same(jac, np.array([[1.0, 0, 0], [0, 0, 0], [0, 1.0, 1.0]]))
