@@ -5,7 +5,8 @@ margins 2 and 2, slide <= 10 mm, every wheel loaded): wall time, IPOPT iteration
 simulations and gradient sweeps, the peak rope tension before and after, and whether the
 requirements were met; the time the paper set takes to be diagnosed infeasible; and, as
 the reference measured in the same run, one simulation and one gradient sweep of the
-optimiser (so the wall time reads as a number of simulations), and the peak memory.
+optimiser (so the wall time reads as a number of simulations), the instructions of the
+optimiser's step and of its reverse mode (a sweep's floor), and the peak memory.
 Both modes, and the timing's two starts one after the other and side by side (2 workers).
 Target (issue 21): 30 s, converged. Run: ``.venv/bin/python benchmarks/optimize.py
 [MAX_ITER]``.
@@ -42,9 +43,15 @@ def reference_costs(site: Site) -> tuple[float, float]:
 def main() -> None:
     max_iter = int(sys.argv[1]) if len(sys.argv) > 1 else 30
     t0 = time.perf_counter()
-    opt_integrator()
+    integ = opt_integrator()
     print(f"build + compile of the optimiser's blocks (or cache load): "
           f"{time.perf_counter() - t0:.1f} s")
+    m = integ.adjoint_directions
+    forward, reverse = integ.step.n_instructions(), integ.step.reverse(m).n_instructions()
+    print(f"the optimiser's RK4 step: {forward:,} instructions; its reverse mode for the {m} "
+          f"measures (what a gradient sweep runs per step, the step recomputed inside): "
+          f"{reverse:,} ({reverse / forward:.1f}x; the floor of a sweep against a "
+          "simulation, before memory traffic)")
     t0 = time.perf_counter()
     try:
         optimize_site(baseline_site("paper"))
