@@ -622,8 +622,10 @@ def envelope(config: str | None, plan_name: str, slopes: str,
     run = _run_config(config)
     params, motion = run.params, _plan(plan_name, run)
     _say_nominal(run.uncertain)
-    run_envelope(params, motion, requirements, parse_axis("slope_percent", slopes),
-                 parse_axis("pretension_kN", pretensions), out_dir=_out(out_dir, "envelope"),
+    run_envelope(params, motion, requirements,
+                 parse_axis("slope_percent", slopes, "--slopes"),
+                 parse_axis("pretension_kN", pretensions, "--pretensions"),
+                 out_dir=_out(out_dir, "envelope"),
                  dt=dt,
                  duration=command_horizon(run, plan=motion, duration=duration,
                                           settle_max=settle_max),

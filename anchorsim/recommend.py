@@ -23,10 +23,11 @@ REMEDIES: dict[str, tuple[str, ...]] = {
                  "a longer cycle time, so the links brake more gently",
                  "a lighter head and log"),
     "stability": ("slow the slew at full reach (`anchorsim optimize`)",
-                  "a longer cycle time"),
+                  "a longer cycle time, so the links brake more gently"),
     "rope": ("a rope with a higher breaking force", "a gentler crane motion that lowers the "
              "peak tension (`anchorsim optimize`)"),
-    "anchor": ("a bigger anchor tree (the size below) or a second anchor",
+    "anchor": ("a bigger anchor tree (`simulate --size-anchor` sizes one per species, as the "
+               "page's result does) or a second anchor",
                "a gentler crane motion that lowers the peak tension (`anchorsim optimize`)",
                "less pre-tension, if the machine still holds"),
     "winch": ("a constant-pull set-point above what the parked machine needs on this slope",),

@@ -51,6 +51,10 @@ FIGURES = ("rope_tension_max_kN", "rope_safety_factor_min", "anchor_safety_facto
 QUANTILES = (0.05, 0.5, 0.95)
 BOOTSTRAP = 200
 RISK_FILES = ("risk.csv", "risk.json", "risk.png")
+DEFINITION = ".risk-definition.json"  # what the rows in risk.csv are samples of
+# A replaced run's files are named with this prefix until the new run is written whole
+# (hidden, and still a result's names: *.csv, *.json, *.png).
+PREVIOUS = ".risk-previous."
 
 
 def binomial_interval(failures: int, n: int, level: float = LEVEL) -> tuple[float, float]:
@@ -218,7 +222,8 @@ def run_risk(params: ParameterSet, plan: MotionPlan, uncertain: tuple[Uncertain,
     which every probability's 95 % interval is at most that wide: the first N samples in
     their order, whatever order the workers finish them in. ``replace=False`` (a folder
     the user did not name) refuses a folder holding a different run instead of replacing
-    it."""
+    it; a finished run replaced is kept aside until this one is written whole, and put
+    back if this one fails or is interrupted."""
     from anchorsim.model.simulation import check_horizon
 
     if not uncertain:
@@ -235,89 +240,98 @@ def run_risk(params: ParameterSet, plan: MotionPlan, uncertain: tuple[Uncertain,
     definition = _definition(params, plan, uncertain, samples, seed, dt, horizon, req)
     definition["target_ci"] = target_ci
     rows: dict[int, dict[str, Any]] = {}
-    csv_path = None
+    csv_path, previous = None, False
+    new_run = False
     if out_dir is not None:
         out_dir = Path(os.path.realpath(out_dir))
         _check_risk_folder(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
-        csv_path, meta = out_dir / "risk.csv", out_dir / ".risk-definition.json"
+        csv_path, meta = out_dir / "risk.csv", out_dir / DEFINITION
         if meta.exists() and csv_path.exists() and json.loads(
                 meta.read_text()).get("fingerprint") == definition["fingerprint"]:
             rows = _done_rows(csv_path, draws, names)
             _atomic_write(csv_path, pd.DataFrame(list(rows.values()), columns=columns)
                           .to_csv(index=False))
-        else:  # a new run: no file of an earlier one stays beside it
+        else:  # a new run: no file of an earlier one stays beside it (set aside below)
             if not replace and any((out_dir / f).exists() for f in RISK_FILES):
                 raise ParameterError(
                     f"{out_dir} holds a different risk run (other inputs, samples or seed); "
                     "give --out DIR for this one (a folder you name is replaced), or remove "
                     "it")
-            for old in RISK_FILES:
-                (out_dir / old).unlink(missing_ok=True)
+            new_run = True
+    try:
+        if new_run:
+            previous = _set_aside(out_dir)
             _atomic_write(meta, json_text(definition))
             with csv_path.open("w", newline="") as fh:
                 csv.writer(fh).writerow(columns)
-    todo = [i for i in range(samples) if i not in rows]
-    if progress:
-        progress(samples - len(todo), samples)
-
-    def record(row: dict[str, Any]) -> None:
-        i = int(row["sample"])
-        rows[i] = row
-        if csv_path is not None:
-            with csv_path.open("a", newline="") as fh:  # one whole line per sample
-                csv.writer(fh).writerow([row.get(c, "") for c in columns])
+        todo = [i for i in range(samples) if i not in rows]
         if progress:
-            progress(len(rows), samples)
+            progress(samples - len(todo), samples)
 
-    checked = [0]  # the prefix length last checked (judging it is O(N): not every row)
+        def record(row: dict[str, Any]) -> None:
+            i = int(row["sample"])
+            rows[i] = row
+            if csv_path is not None:
+                with csv_path.open("a", newline="") as fh:  # one whole line per sample
+                    csv.writer(fh).writerow([row.get(c, "") for c in columns])
+            if progress:
+                progress(len(rows), samples)
 
-    def enough() -> bool:
-        if target_ci is None:
-            return False
-        n = _done_prefix(rows)
-        if n < checked[0] + max(5, checked[0] // 20):
-            return False
-        checked[0] = n
-        return _first_narrow(rows, columns, req, target_ci) is not None
+        checked = [0]  # the prefix length last checked (judging it is O(N): not every row)
 
-    points = [{"sample": i, **draws[i]} for i in todo]
-    if not enough():
-        if workers == 1 and scheduler is None:
-            for p in points:
-                record(_sample_row(params, plan, p, dt, horizon))
-                if enough():
-                    break
-        else:
-            _run_dask(points, params, plan, dt, horizon, workers, scheduler, record,
-                      point_fn=_sample_row, enough=enough)
-    used = sorted(rows)
-    if target_ci is not None:
-        first = _first_narrow(rows, columns, req, target_ci)
-        used = list(range(first)) if first is not None else used
-    table = pd.DataFrame([rows[i] for i in used], columns=columns)
-    table = judged(table, req)
-    probabilities = risk_probabilities(table)
-    computed = table[table["limiting"] != "not computed"]
-    summary = {
-        "probabilities": probabilities,
-        "not_computed": int((table["limiting"] == "not computed").sum()),
-        "quantiles": {f: dict(zip(map(str, QUANTILES),
-                                  computed[f].quantile(QUANTILES).astype(float).tolist(),
-                                  strict=True)) for f in FIGURES},
-        "convergence": convergence(table),
-        "sensitivity": sensitivity(table, names, seed),
-        "sensitivity_method": "Spearman rank correlation, bootstrap 95 % interval "
-                              f"({BOOTSTRAP} resamples)" + (
-                                  "; correlated inputs share their effects"
-                                  if getattr(uncertain, "correlations", ()) else ""),
-        "interval": "exact binomial (Clopper-Pearson), 95 %",
-        "sampling": definition["sampling"],
-        "inputs": definition,
-    }
-    result = RiskResult(table, probabilities, summary, out_dir)
+        def enough() -> bool:
+            if target_ci is None:
+                return False
+            n = _done_prefix(rows)
+            if n < checked[0] + max(5, checked[0] // 20):
+                return False
+            checked[0] = n
+            return _first_narrow(rows, columns, req, target_ci) is not None
+
+        points = [{"sample": i, **draws[i]} for i in todo]
+        if not enough():
+            if workers == 1 and scheduler is None:
+                for p in points:
+                    record(_sample_row(params, plan, p, dt, horizon))
+                    if enough():
+                        break
+            else:
+                _run_dask(points, params, plan, dt, horizon, workers, scheduler, record,
+                          point_fn=_sample_row, enough=enough)
+        used = sorted(rows)
+        if target_ci is not None:
+            first = _first_narrow(rows, columns, req, target_ci)
+            used = list(range(first)) if first is not None else used
+        table = pd.DataFrame([rows[i] for i in used], columns=columns)
+        table = judged(table, req)
+        probabilities = risk_probabilities(table)
+        computed = table[table["limiting"] != "not computed"]
+        summary = {
+            "probabilities": probabilities,
+            "not_computed": int((table["limiting"] == "not computed").sum()),
+            "quantiles": {f: dict(zip(map(str, QUANTILES),
+                                      computed[f].quantile(QUANTILES).astype(float).tolist(),
+                                      strict=True)) for f in FIGURES},
+            "convergence": convergence(table),
+            "sensitivity": sensitivity(table, names, seed),
+            "sensitivity_method": "Spearman rank correlation, bootstrap 95 % interval "
+                                  f"({BOOTSTRAP} resamples)" + (
+                                      "; correlated inputs share their effects"
+                                      if getattr(uncertain, "correlations", ()) else ""),
+            "interval": "exact binomial (Clopper-Pearson), 95 %",
+            "sampling": definition["sampling"],
+            "inputs": definition,
+        }
+        result = RiskResult(table, probabilities, summary, out_dir)
+        if out_dir is not None:
+            write_risk(result, out_dir, plots)
+    except BaseException:  # failed or interrupted: the replaced run comes back whole
+        if previous:
+            _restore(out_dir)
+        raise
     if out_dir is not None:
-        write_risk(result, out_dir, plots)
+        _drop_previous(out_dir)
     return result
 
 
@@ -409,6 +423,35 @@ def _done_rows(csv_path: Path, draws: list[dict[str, float]], names: list[str]
             continue
         out[i] = {**r, **draws[i], "sample": i}
     return out
+
+
+def _set_aside(out: Path) -> bool:
+    """Before a new run replaces ``out``'s: a finished run (its ``risk.json`` written) is
+    renamed to ``.risk-previous.NAME`` beside it, to come back if the new one does not
+    finish (``_restore``); an unfinished run's rows are dropped (a finished one set aside
+    before stays). Whether a run is set aside."""
+    files = [f for f in (*RISK_FILES, DEFINITION) if (out / f).exists()]
+    if (out / "risk.json").exists():
+        _drop_previous(out)  # an older one: this finished run is newer
+        for f in files:
+            os.replace(out / f, out / (PREVIOUS + f))
+    else:
+        for f in files:
+            (out / f).unlink()
+    return any((out / (PREVIOUS + f)).exists() for f in (*RISK_FILES, DEFINITION))
+
+
+def _restore(out: Path) -> None:
+    """Put the run set aside back in ``out``, in place of the unfinished one."""
+    for f in (*RISK_FILES, DEFINITION):
+        (out / f).unlink(missing_ok=True)
+        if (out / (PREVIOUS + f)).exists():
+            os.replace(out / (PREVIOUS + f), out / f)
+
+
+def _drop_previous(out: Path) -> None:
+    for f in (*RISK_FILES, DEFINITION):
+        (out / (PREVIOUS + f)).unlink(missing_ok=True)
 
 
 def _check_risk_folder(out: Path) -> None:

@@ -70,16 +70,19 @@ class SweepAxis:
     values: tuple[float, ...]
 
 
-def parse_axis(name: str, spec: str) -> SweepAxis:
+def parse_axis(name: str, spec: str, option: str | None = None) -> SweepAxis:
     """``PARAM`` and ``START:STOP:STEP`` (STOP included) -> ``SweepAxis``.
 
-    A single number is a one-value axis. Raises ``ParameterError`` naming what is wrong.
+    A single number is a one-value axis. Raises ``ParameterError`` naming what is wrong
+    and where: the command's ``option`` (e.g. "--slopes") when it has one for the axis,
+    else "sweep NAME".
     """
+    where = f"sweep {name}" if option is None else f"{option} ({name})"
     _known(name, "sweep")
     d = DEFINITION_BY_KEY[name]
     if d.choices:
         raise ParameterError(
-            f"sweep {name}: a setting ({' or '.join(map(choice_text, d.choices))}), not a "
+            f"{where}: a setting ({' or '.join(map(choice_text, d.choices))}), not a "
             f"quantity to sweep: set it in the config (e.g. [{d.group}] {name} = "
             f"{choice_text(d.choices[-1])}) and sweep a number")
     parts = spec.split(":")
@@ -87,7 +90,7 @@ def parse_axis(name: str, spec: str) -> SweepAxis:
         nums = [float(x) for x in parts]
     except ValueError:
         raise ParameterError(
-            f"sweep {name}: '{spec}' is not START:STOP:STEP in {d.unit} (e.g. 50:100:5)"
+            f"{where}: '{spec}' is not START:STOP:STEP in {d.unit} (e.g. 50:100:5)"
         ) from None
     if len(nums) == 1:
         values = (nums[0],)
@@ -95,21 +98,22 @@ def parse_axis(name: str, spec: str) -> SweepAxis:
         start, stop, step = nums
         if not all(math.isfinite(v) for v in nums) or step <= 0 or stop < start:
             raise ParameterError(
-                f"sweep {name}: need finite START <= STOP and STEP > 0, got '{spec}'")
+                f"{where}: need finite START <= STOP and STEP > 0, got '{spec}'")
         ratio = (stop - start) / step
         if not math.isfinite(ratio) or ratio + 1 > MAX_POINTS:
-            raise ParameterError(f"sweep {name}: '{spec}' is {ratio + 1:.3g} values, more "
+            raise ParameterError(f"{where}: '{spec}' is {ratio + 1:.3g} values, more "
                                  f"than {MAX_POINTS}")
         n = math.floor(ratio + 1e-9) + 1
         values = tuple(float(np.round(start + i * step, 12)) for i in range(n))
     else:
-        raise ParameterError(f"sweep {name}: '{spec}' is not START:STOP:STEP or a number")
+        raise ParameterError(f"{where}: '{spec}' is not START:STOP:STEP or a number in "
+                             f"{d.unit} (e.g. 50:100:5)")
     outside = [v for v in values if not _admissible(d, v)]
     if outside:
         lo = "(" if d.low_open else "["
         hi = f"{d.high:g}]" if math.isfinite(d.high) else "inf)"
         raise ParameterError(
-            f"sweep {name}: {', '.join(f'{v:g}' for v in outside[:3])}"
+            f"{where}: {', '.join(f'{v:g}' for v in outside[:3])}"
             f"{', ...' if len(outside) > 3 else ''} {d.unit} outside the admissible range "
             f"{lo}{d.low:g}, {hi} ({d.description})")
     return SweepAxis(name, values)

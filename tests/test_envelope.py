@@ -5,7 +5,7 @@ import json
 import pytest
 
 from anchorsim.batch import run_point
-from anchorsim.cli import EXIT_OK, main
+from anchorsim.cli import EXIT_INPUT, EXIT_OK, main
 from anchorsim.envelope import Requirements, limits, max_safe_slope
 from anchorsim.model.parameters import load_parameters
 from anchorsim.trajectories import load_plan
@@ -104,3 +104,17 @@ def test_the_map_reports_safe_sets_that_are_not_one_interval():
     b = boundary(table).iloc[0]
     assert b["max_safe_slope_percent"] == 50 and not b["one_interval"]
     assert b["safe_slopes_percent"] == "35-40; 50-50"
+
+
+@pytest.mark.parametrize("option,spec,needle", [
+    ("--slopes", "30:150:10", "--slopes (slope_percent): 110, 120, 130, ... % outside"),
+    ("--pretensions", "0:10:5", "--pretensions (pretension_kN): 0 kN outside"),
+    ("--slopes", "50:100", "--slopes (slope_percent): '50:100' is not START:STOP:STEP or a "
+                           "number in %"),
+])
+def test_a_bad_grid_is_refused_naming_the_option_the_user_typed(tmp_path, capsys, option,
+                                                                spec, needle):
+    assert main(["envelope", "--config", "paper-fit", option, spec,
+                 "--out", str(tmp_path / "env")]) == EXIT_INPUT
+    assert needle in capsys.readouterr().err
+    assert not (tmp_path / "env").exists()

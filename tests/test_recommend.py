@@ -53,8 +53,11 @@ def test_remedies_come_safety_first_and_each_once():
     r = remedies_for(["tip_over", "anchor", "slide"])
     assert r[0].startswith("slew the loaded crane")
     assert len(r) == len(set(r))
-    assert r.index("a bigger anchor tree (the size below) or a second anchor") < r.index(
-        "more pre-tension, with an anchor that takes it")
+    bigger = next(i for i, x in enumerate(r) if x.startswith("a bigger anchor tree"))
+    assert bigger < r.index("more pre-tension, with an anchor that takes it")
+    # Two criteria asking for the same change say it once.
+    both = remedies_for(["tip_over", "stability"])
+    assert both.count("a longer cycle time, so the links brake more gently") == 1
 
 
 def test_a_run_recommendation_names_its_slope_in_both_units():

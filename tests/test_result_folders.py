@@ -178,3 +178,44 @@ def test_a_run_without_out_gets_a_new_folder_and_never_replaces_an_unnamed_resul
     assert main([*risk, "--seed", "2"]) == EXIT_INPUT  # another: refused, not replaced
     assert '"seed": 1' in (tmp_path / "out" / "risk" / "risk.json").read_text()
     assert main([*risk, "--seed", "2", "--out", "out/risk"]) == EXIT_OK  # named: replaced
+
+
+def test_an_interrupted_risk_run_into_a_named_folder_leaves_the_replaced_run_whole(
+        tmp_path, monkeypatch):
+    """A named --out holding another finished risk run is replaced, but only once the new
+    run is written: interrupted (or failed) part-way, the old run's files come back as
+    they were, and nothing of the new one stays."""
+    import anchorsim.risk as risk_module
+    from anchorsim.cli import EXIT_INTERRUPTED
+
+    site = tmp_path / "r.toml"
+    site.write_text('base = "paper-fit"\n[uncertain.wheel_friction]\n'
+                    'distribution = "uniform"\nlow = 0.45\nhigh = 0.55\n')
+    out = tmp_path / "named"
+    risk = ["risk", "--config", str(site), "--plan", "idle", "--duration", "0.1",
+            "--samples", "3", "--workers", "1", "--no-plots", "--out", str(out)]
+    assert main([*risk, "--seed", "1"]) == EXIT_OK
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    real, calls = risk_module._sample_row, []
+
+    def interrupted(*args, **kw):
+        calls.append(1)
+        if len(calls) == 2:  # one sample of the new run written, then Ctrl-C
+            raise KeyboardInterrupt
+        return real(*args, **kw)
+
+    monkeypatch.setattr(risk_module, "_sample_row", interrupted)
+    assert main([*risk, "--seed", "2"]) == EXIT_INTERRUPTED
+    after = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    assert after == before
+    monkeypatch.setattr(risk_module, "_sample_row", real)
+    assert main([*risk, "--seed", "2"]) == EXIT_OK  # finished: replaced, nothing set aside
+    assert '"seed": 2' in (out / "risk.json").read_text()
+    assert not list(out.glob(risk_module.PREVIOUS + "*")) and _leftovers(tmp_path) == []
+    # Killed part-way (nothing could put the old run back): the next run still takes the
+    # folder, and its end leaves no set-aside file.
+    for f in ("risk.csv", "risk.json", ".risk-definition.json"):
+        (out / (risk_module.PREVIOUS + f)).write_bytes((out / f).read_bytes())
+    (out / "risk.json").unlink()
+    assert main([*risk, "--seed", "3"]) == EXIT_OK
+    assert not list(out.glob(risk_module.PREVIOUS + "*"))
