@@ -514,7 +514,9 @@ def sweep(axes: tuple[str, ...], config: str | None, plan_name: str, dt: float,
     bad = (~res.table["computed"].astype(bool)).sum()
     click.echo(format_sweep(res.table, res.knees))
     n = len(res.table)
-    click.echo(f"wrote {out_dir}/sweep.csv ({n} point{'s' if n != 1 else ''}, {bad} failed)")
+    again = f"; {res.resumed} kept from the earlier run there" if res.resumed else ""
+    click.echo(f"wrote {out_dir}/sweep.csv ({n} point{'s' if n != 1 else ''}, {bad} failed"
+               f"{again})")
 
 
 @cli.command()

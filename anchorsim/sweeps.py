@@ -191,6 +191,8 @@ class SweepResult:
         (when ``slope_percent`` is swept).
     requirements : model.judge.Requirements
         What the rows were judged against (``safe``, ``limiting`` columns; plot limits).
+    resumed : int
+        How many of the rows came from an earlier run of the same sweep in the folder.
     """
 
     table: pd.DataFrame
@@ -198,6 +200,7 @@ class SweepResult:
     path: Path | None
     knees: list[dict[str, float]]
     requirements: Requirements = field(default_factory=Requirements)
+    resumed: int = 0
 
     def plot(self):
         """Curves of max/mean/range (one axis) or heat maps (two axes)."""
@@ -279,7 +282,8 @@ def run_sweep(axes: list[SweepAxis], params: ParameterSet, plan: MotionPlan, *,
     requirements = requirements or Requirements()
     table = judged(table, requirements)
     knees = _knees(axes, params, plan)
-    result = SweepResult(table, tuple(axes), out_dir, knees, requirements)
+    result = SweepResult(table, tuple(axes), out_dir, knees, requirements,
+                         resumed=len(points) - len(todo))
     if out_dir is not None:
         _atomic_write(out_dir / "sweep.csv", table.to_csv(index=False))
         if knees:

@@ -61,6 +61,7 @@ def test_rows_stream_and_an_interrupted_sweep_resumes(tmp_path, monkeypatch):
     calls.clear()
     again = _tiny(tmp_path, monkeypatch, calls)
     assert calls == [50.0, 60.0]
+    assert (first.resumed, again.resumed) == (0, 1)  # what the command says it kept
     pd.testing.assert_frame_equal(again.table.drop(columns="elapsed_s"),
                                   first.table.drop(columns="elapsed_s"))
 
