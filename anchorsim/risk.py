@@ -52,6 +52,7 @@ QUANTILES = (0.05, 0.5, 0.95)
 BOOTSTRAP = 200
 RISK_FILES = ("risk.csv", "risk.json", "risk.png")
 DEFINITION = ".risk-definition.json"  # what the rows in risk.csv are samples of
+RUN_FILES = (*RISK_FILES, DEFINITION)  # everything one risk run keeps in its folder
 # A replaced run's files are named with this prefix until the new run is written whole
 # (hidden, and still a result's names: *.csv, *.json, *.png).
 PREVIOUS = ".risk-previous."
@@ -430,7 +431,7 @@ def _set_aside(out: Path) -> bool:
     renamed to ``.risk-previous.NAME`` beside it, to come back if the new one does not
     finish (``_restore``); an unfinished run's rows are dropped (a finished one set aside
     before stays). Whether a run is set aside."""
-    files = [f for f in (*RISK_FILES, DEFINITION) if (out / f).exists()]
+    files = [f for f in RUN_FILES if (out / f).exists()]
     if (out / "risk.json").exists():
         _drop_previous(out)  # an older one: this finished run is newer
         for f in files:
@@ -438,19 +439,19 @@ def _set_aside(out: Path) -> bool:
     else:
         for f in files:
             (out / f).unlink()
-    return any((out / (PREVIOUS + f)).exists() for f in (*RISK_FILES, DEFINITION))
+    return any((out / (PREVIOUS + f)).exists() for f in RUN_FILES)
 
 
 def _restore(out: Path) -> None:
     """Put the run set aside back in ``out``, in place of the unfinished one."""
-    for f in (*RISK_FILES, DEFINITION):
+    for f in RUN_FILES:
         (out / f).unlink(missing_ok=True)
         if (out / (PREVIOUS + f)).exists():
             os.replace(out / (PREVIOUS + f), out / f)
 
 
 def _drop_previous(out: Path) -> None:
-    for f in (*RISK_FILES, DEFINITION):
+    for f in RUN_FILES:
         (out / (PREVIOUS + f)).unlink(missing_ok=True)
 
 

@@ -1,9 +1,6 @@
 """Many runs in one process: the sampled plan inputs the points share (between threads
 too) and the rows they give."""
 
-import sys
-import threading
-
 import numpy as np
 import pytest
 
@@ -78,7 +75,7 @@ def test_points_sharing_the_samples_give_the_rows_of_runs_that_do_not(monkeypatc
     assert batch._SAMPLED.hits > 0
 
 
-def test_sampled_inputs_shared_by_threads_stay_consistent():
+def test_sampled_inputs_shared_by_threads_stay_consistent(race):
     # A Dask worker with several threads runs several points on one process's memo.
     plan = load_plan("paper")
     grids = [np.linspace(0.0, 8.0, 50) + k * 1e-3 for k in range(6)]
@@ -96,16 +93,7 @@ def test_sampled_inputs_shared_by_threads_stay_consistent():
             except Exception as exc:  # any is a failure
                 errors.append(repr(exc))
 
-    old = sys.getswitchinterval()
-    sys.setswitchinterval(1e-5)  # threads switch often, inside the memo's steps
-    try:
-        threads = [threading.Thread(target=work, args=(i,)) for i in range(4)]
-        for th in threads:
-            th.start()
-        for th in threads:
-            th.join()
-    finally:
-        sys.setswitchinterval(old)
+    race(work, threads=4, switch_s=1e-5)  # threads switch inside the memo's steps
     assert not errors and not wrong
     assert memo._bytes == sum(a.nbytes for a in memo._kept.values()) <= 3 * expected[0].nbytes
     assert len(memo._kept) == 3 and memo.hits + memo.misses == 6000

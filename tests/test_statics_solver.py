@@ -2,7 +2,6 @@
 full steps overshoot, the same equilibrium from either start."""
 
 import inspect
-import sys
 
 import casadi as ca
 import numpy as np
@@ -106,9 +105,7 @@ def _same(x: np.ndarray, y: np.ndarray) -> bool:
     return x.shape == y.shape and x.tobytes() == y.tobytes()
 
 
-def test_in_place_evaluation_is_safe_between_threads():
-    import threading
-
+def test_in_place_evaluation_is_safe_between_threads(race):
     system = _kit_systems()[0]
     rng = np.random.default_rng(4)
     cases = [(rng.normal(size=system.n) * 0.1, rng.normal(size=system.step.size1_in(1)))
@@ -124,16 +121,7 @@ def test_in_place_evaluation_is_safe_between_threads():
                     and _same(system.residual_at(*cases[j]), expected[j][0].ravel())):
                 wrong.append(j)
 
-    old = sys.getswitchinterval()
-    sys.setswitchinterval(1e-6)  # threads switch often, inside an evaluation
-    try:
-        threads = [threading.Thread(target=work, args=(k,)) for k in range(4)]
-        for th in threads:
-            th.start()
-        for th in threads:
-            th.join()
-    finally:
-        sys.setswitchinterval(old)
+    race(work, threads=4, switch_s=1e-6)  # threads switch inside an evaluation
     assert not wrong
 
 
